@@ -1,0 +1,491 @@
+"""Steady autorotation (trim) of the samara model.
+
+Two solvers share the one model definition of :mod:`samara_ctrl.plant.model`:
+
+``method="paper"`` (default)
+    The procedure of Sec. 2.3, valid for any constant ``psi``.  At a steady
+    state (``theta_dot = 0``) every aerodynamic load is proportional to
+    ``phi_dot^2 cos(theta)^2`` times a function of the tip-speed ratio
+    ``lambda`` alone (Eq. 15), so
+
+    1. ``lambda`` is the root of the yaw balance Eq. 20,
+       ``M_z cos(psi) + M_y sin(psi) = 0``, which is the model's
+       ``phi_ddot`` evaluated at the reference state
+       ``(theta, theta_dot, phi_dot, v) = (0, 0, 1, -lambda R)``;
+    2. ``tan(theta)`` equals the model's ``theta_ddot`` at that same
+       reference state (Eq. 16/17 solved explicitly for theta);
+    3. ``phi_dot`` follows from the heave balance Eq. 18, which is
+       ``a + b phi_dot^2 = 0`` along ``v = -lambda R phi_dot``;
+    4. ``v0 = w - lambda phi_dot R`` (Eq. 14, with the wind ``w``).
+
+    All four steps evaluate the model's own right-hand side; no equation
+    is written here again.  Vectorised over specimens by
+    :func:`trim_batch`.
+``method="newton"``
+    Damped Newton on the full residual ``f(x, u) = 0`` for
+    ``(theta, phi_dot, v0)`` with the exact AD Jacobian, from ``x0`` or by
+    continuation in ``psi`` from the ``psi = 0`` solution.  It is an
+    independent check of the paper's procedure and the path for a model
+    whose loads are not homogeneous.
+
+Every returned point has had its residual checked; when no equilibrium
+exists or none is found, :class:`TrimError` says which inputs, which
+condition and what was tried.  The paper's *bounds* (Eq. 26, Eq. 44) are
+evaluated at the equilibrium's own lambda by the stability analysis, not
+here.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model
+from .params import SamaraParams
+
+__all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
+           "scaled_residual", "LAMBDA_RANGE"]
+
+#: The tip-speed-ratio interval searched for the Eq. 20 root.
+LAMBDA_RANGE = (1e-3, 10.0)
+_N_SCAN = 48
+#: Scaled residual accepted as an equilibrium (see :func:`scaled_residual`).
+RESIDUAL_TOL = 1e-9
+_IR = PARAM_NAMES.index("radius")
+_TIP_REF = 100.0   # m/s, reference tip speed of the scale-free evaluation
+
+
+class TrimError(RuntimeError):
+    """No steady autorotation exists or none was found (the message says why)."""
+
+
+@functools.lru_cache(maxsize=None)
+def _ref_function(n_nodes: int) -> ca.Function:
+    """``ref(lam, theta, u, p) -> [Y, dY/dlam, G, a, b]`` from the model's f.
+
+    Y is phi_ddot per unit phi_dot^2 at the reference state
+    (0, 0, phi_dot, -lam R phi_dot): the Eq. 20 residual divided by I.
+    G is theta_ddot per unit phi_dot^2 there (tan(theta) at trim).
+    a is v0_dot at (theta, 0, 0, 0) and b its increase per unit phi_dot^2
+    along v = -lam R phi_dot: the heave balance is a + b phi_dot^2 = 0.
+    """
+    model = get_model(n_nodes)
+    lam = ca.SX.sym("lam")
+    theta = ca.SX.sym("theta")
+    u = ca.SX.sym("u", len(INPUTS))
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    u_air = ca.vertcat(u[0], u[1], 0)          # loads depend on v - w only
+    radius = p[_IR]
+    # reference spin with a 100 m/s tip speed, so that the |U| regularisation
+    # (EPS_U) is at round-off; results are rescaled to phi_dot = 1
+    w_ref = _TIP_REF / radius
+    ref = model.f(ca.vertcat(0, 0, w_ref, -lam * radius * w_ref), u_air, p) / w_ref**2
+    y, g = ref[2], ref[1]
+    a = model.f(ca.vertcat(theta, 0, 0, 0), u_air, p)[3]
+    b = (model.f(ca.vertcat(theta, 0, w_ref, -lam * radius * w_ref), u_air, p)[3] - a) / w_ref**2
+    return ca.Function("samara_trim_ref", [lam, theta, u, p],
+                       [y, ca.jacobian(y, lam), g, a, b])
+
+
+@functools.lru_cache(maxsize=None)
+def _ref_mapped(n_nodes: int, n: int) -> ca.Function:
+    return _ref_function(n_nodes).map(n, "serial")
+
+
+def _cols(a, n):
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        return np.broadcast_to(a[:, None], (a.shape[0], n))
+    return a
+
+
+def scaled_residual(xdot: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Dimensionless equilibrium residual of each column.
+
+    ``max(|theta_dot|/phi_dot, |theta_ddot|/phi_dot^2, |phi_ddot|/phi_dot^2,
+    |v0_dot|/g)``; 0 at an exact equilibrium.
+    """
+    xdot = np.atleast_2d(xdot)
+    x = np.atleast_2d(x)
+    w2 = np.maximum(x[2] ** 2, 1e-300)
+    g = p[PARAM_NAMES.index("g")]
+    return np.max(np.vstack([
+        np.abs(xdot[0]) / np.sqrt(w2), np.abs(xdot[1]) / w2,
+        np.abs(xdot[2]) / w2, np.abs(xdot[3]) / g]), axis=0)
+
+
+@dataclass(frozen=True)
+class TrimResult:
+    """A verified steady autorotation.
+
+    Attributes
+    ----------
+    specimen : str
+        Specimen name.
+    x : ndarray, shape (4,)
+        Equilibrium state ``(theta, theta_dot=0, phi_dot, v0)`` (SI).
+    u : ndarray, shape (3,)
+        Inputs ``(psi, cd0, w)`` at which it holds.
+    lam : float
+        Tip-speed ratio ``lambda = -(v0 - w) / (phi_dot R)`` (Eq. 14).
+    residual : float
+        Scaled residual (see :func:`scaled_residual`), <= ``RESIDUAL_TOL``.
+    method : str
+        ``"paper"`` or ``"newton"``.
+    params : SamaraParams
+        The parameters it was computed for.
+    """
+
+    specimen: str
+    x: np.ndarray
+    u: np.ndarray
+    lam: float
+    residual: float
+    method: str
+    params: SamaraParams = field(repr=False)
+
+    theta = property(lambda self: float(self.x[0]), doc="Pitch (coning) angle (rad).")
+    phi_dot = property(lambda self: float(self.x[2]), doc="Yaw rate (rad/s).")
+    v0 = property(lambda self: float(self.x[3]), doc="Vertical velocity (m/s, < 0 descending).")
+    psi = property(lambda self: float(self.u[0]), doc="Feathering angle (rad).")
+    cd0 = property(lambda self: float(self.u[1]), doc="Drag coefficient C_D0.")
+    w = property(lambda self: float(self.u[2]), doc="Vertical wind (m/s).")
+
+    @property
+    def theta_deg(self) -> float:
+        """Pitch angle (deg)."""
+        return math.degrees(self.theta)
+
+    @property
+    def phi_dot_rev_s(self) -> float:
+        """Yaw rate (rev/s)."""
+        return self.phi_dot / (2 * math.pi)
+
+    @property
+    def x_dict(self) -> dict:
+        """Equilibrium state by name (for python-control ``find_operating_point``)."""
+        return dict(zip(STATES, map(float, self.x)))
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict with SI values and degree / rev/s views."""
+        return {
+            "specimen": self.specimen,
+            "theta": self.theta, "theta_deg": self.theta_deg,
+            "theta_dot": float(self.x[1]),
+            "phi_dot": self.phi_dot, "phi_dot_rev_s": self.phi_dot_rev_s,
+            "v0": self.v0, "lambda": float(self.lam),
+            "psi": self.psi, "psi_deg": math.degrees(self.psi),
+            "cd0": self.cd0, "w": self.w,
+            "residual": float(self.residual), "method": self.method,
+        }
+
+    def to_json(self, **kw) -> str:
+        """The :meth:`to_dict` view as JSON text."""
+        return json.dumps(self.to_dict(), **kw)
+
+    def __str__(self) -> str:
+        return (f"Trim of {self.specimen!r} at psi={math.degrees(self.psi):.3f} deg, "
+                f"cd0={self.cd0:.4g}, w={self.w:.3g} m/s ({self.method}):\n"
+                f"  theta   = {self.theta:.6f} rad ({self.theta_deg:.3f} deg)\n"
+                f"  phi_dot = {self.phi_dot:.5f} rad/s ({self.phi_dot_rev_s:.4f} rev/s)\n"
+                f"  v0      = {self.v0:.5f} m/s\n"
+                f"  lambda  = {self.lam:.5f}\n"
+                f"  residual {self.residual:.1e}")
+
+
+@dataclass(frozen=True)
+class BatchTrim:
+    """Trims of many specimens, as arrays (columns are specimens).
+
+    Attributes
+    ----------
+    x : ndarray, shape (4, N)
+    u : ndarray, shape (3, N)
+    p : ndarray, shape (len(PARAM_NAMES), N)
+    lam : ndarray, shape (N,)
+    residual : ndarray, shape (N,)
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    lam: np.ndarray
+    residual: np.ndarray
+
+    def __len__(self):
+        return self.x.shape[1]
+
+
+def _describe(p_col, u_col, names=None):
+    psi, cd0, w = u_col
+    return f"psi={math.degrees(psi):.4g} deg, cd0={cd0:.4g}, w={w:.4g} m/s"
+
+
+def trim_batch(p, psi=0.0, cd0=None, w=0.0, *, n_nodes: int = DEFAULT_NODES,
+               names=None) -> BatchTrim:
+    """Trim many specimens at once by the paper's procedure (vectorised).
+
+    Parameters
+    ----------
+    p : array_like, shape (len(PARAM_NAMES), N) or (len(PARAM_NAMES),)
+        Parameter vectors as columns (see :meth:`SamaraParams.vector`).
+    psi, cd0, w : float or array_like (N,)
+        Inputs.  ``cd0`` is required for the batch form.
+    n_nodes : int, optional
+        Quadrature node count.
+    names : list of str, optional
+        Specimen names, used in error messages.
+
+    Returns
+    -------
+    BatchTrim
+
+    Raises
+    ------
+    TrimError
+        If any column has no equilibrium; the message names the first such
+        column, its inputs and the failed condition, and counts the others.
+    """
+    p = np.asarray(p, dtype=float)
+    if p.ndim == 1:
+        p = p[:, None]
+    n = p.shape[1]
+    if cd0 is None:
+        raise TypeError("trim_batch needs cd0 (scalar or one per specimen)")
+    u = np.vstack([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in (psi, cd0, w)])
+    lam = solve_lambda(p, u, n_nodes=n_nodes, names=names)
+    ref = _ref_mapped(n_nodes, n)
+    radius = p[_IR]
+    zeros = np.zeros(n)
+    out = ref(lam[None, :], zeros[None, :], u, p)
+    g_ref = np.asarray(out[2]).ravel()
+    theta = np.arctan(g_ref)
+    out = ref(lam[None, :], theta[None, :], u, p)
+    a, b = np.asarray(out[3]).ravel(), np.asarray(out[4]).ravel()
+    lift_ok = (b > 0) & (a < 0)
+    if not lift_ok.all():
+        bad = int(np.flatnonzero(~lift_ok)[0])
+        raise TrimError(
+            f"no steady autorotation for {_name(bad, names)} at {_describe(p[:, bad], u[:, bad])}: "
+            f"at the yaw-balance tip-speed ratio lambda={lam[bad]:.4g} (Eq. 20) the blade gives "
+            f"no upward force to balance the weight (Eq. 18 needs a positive phi_dot^2; "
+            f"got phi_dot^2 = {-a[bad] / b[bad] if b[bad] != 0 else float('inf'):.4g})")
+    phi_dot = np.sqrt(-a / b)
+    v0 = u[2] - lam * phi_dot * radius
+    x = np.vstack([theta, zeros, phi_dot, v0])
+    f = get_model(n_nodes).map("f", n)
+    res = scaled_residual(np.asarray(f(x, u, p)), x, p)
+    if not np.all(res <= RESIDUAL_TOL):
+        bad = int(np.flatnonzero(~(res <= RESIDUAL_TOL))[0])
+        raise TrimError(
+            f"trim of {_name(bad, names)} at {_describe(p[:, bad], u[:, bad])} did not reach an "
+            f"equilibrium: scaled residual {res[bad]:.3g} > {RESIDUAL_TOL:g} after the paper's "
+            f"procedure (Eq. 20 root lambda={lam[bad]:.6g}); try method='newton'")
+    return BatchTrim(x=x, u=u, p=p, lam=lam, residual=res)
+
+
+def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None) -> np.ndarray:
+    """Tip-speed ratio of the yaw balance Eq. 20 for each column (vectorised).
+
+    The stable root (where the yaw moment changes from decelerating to
+    accelerating as lambda grows) is bracketed on a log grid of
+    :data:`LAMBDA_RANGE` and refined by safeguarded Newton with the exact
+    AD derivative.  Independent of a constant chord.
+
+    Raises
+    ------
+    TrimError
+        If a column has no such root.
+    """
+    n = p.shape[1]
+    ref = _ref_mapped(n_nodes, n)
+    zeros = np.zeros(n)
+
+    def yfun(lam):
+        out = ref(lam[None, :], zeros[None, :], u, p)
+        return np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
+
+    # 1. bracket the Eq. 20 root: first sign change - to + on a log grid
+    grid = np.geomspace(*LAMBDA_RANGE, _N_SCAN)
+    lam_all = np.repeat(grid, n)
+    ref_scan = _ref_mapped(n_nodes, n * _N_SCAN)
+    ys = np.asarray(ref_scan(lam_all[None, :], np.zeros((1, n * _N_SCAN)),
+                             np.tile(u, _N_SCAN), np.tile(p, _N_SCAN))[0]).reshape(_N_SCAN, n)
+    up = (ys[:-1] < 0) & (ys[1:] >= 0)
+    has_root = up.any(axis=0)
+    if not has_root.all():
+        bad = int(np.flatnonzero(~has_root)[0])
+        raise TrimError(_no_root_message(bad, names, u[:, bad], ys[:, bad], n - int(has_root.sum())))
+    k = np.argmax(up, axis=0)
+    lo = grid[k].copy()
+    hi = grid[k + 1].copy()
+    # 2. safeguarded Newton (bisection fallback) inside the bracket
+    lam = 0.5 * (lo + hi)
+    for _ in range(60):
+        y, dy = yfun(lam)
+        neg = y < 0
+        lo = np.where(neg, lam, lo)
+        hi = np.where(neg, hi, lam)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = lam - y / dy
+        ok = np.isfinite(step) & (step > lo) & (step < hi)
+        new = np.where(ok, step, 0.5 * (lo + hi))
+        if np.all(np.abs(new - lam) <= 1e-13 * np.abs(lam)):
+            lam = new
+            break
+        lam = new
+    return lam
+
+
+def _name(i, names):
+    return f"specimen {names[i]!r}" if names is not None else f"specimen #{i}"
+
+
+def _no_root_message(i, names, u_col, ys, n_bad):
+    psi, cd0, _ = u_col
+    lo, hi = LAMBDA_RANGE
+    head = f"no steady autorotation for {_name(i, names)} at {_describe(None, u_col)}: "
+    if abs(psi) < 1e-12 and cd0 <= 0:
+        why = ("C_D0 <= 0 admits no autorotation at psi = 0 (Eq. 27): every blade element "
+               "accelerates the spin at any tip-speed ratio, so the yaw balance Eq. 20 has no root")
+    elif np.all(ys > 0):
+        why = ("the yaw moment of Eq. 20 accelerates the spin at every tip-speed ratio "
+               f"lambda in [{lo:g}, {hi:g}]")
+    elif np.all(ys < 0):
+        why = ("the yaw moment of Eq. 20 decelerates the spin at every tip-speed ratio "
+               f"lambda in [{lo:g}, {hi:g}] (drag too large for this feathering angle)")
+    else:
+        why = (f"the yaw moment of Eq. 20 has no stable (- to +) sign change for lambda in "
+               f"[{lo:g}, {hi:g}]")
+    tried = f"; tried a {_N_SCAN}-point log scan of lambda in [{lo:g}, {hi:g}]"
+    more = f" ({n_bad - 1} more specimen(s) failed)" if n_bad > 1 else ""
+    return head + why + tried + more
+
+
+def _check_inputs(psi, cd0, w):
+    for name, val in (("psi", psi), ("cd0", cd0), ("w", w)):
+        if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+            raise TypeError(f"trim input {name!r} must be a number, got {val!r}")
+        if not math.isfinite(float(val)):
+            raise ValueError(f"trim input {name!r} must be finite, got {val!r}")
+    if abs(psi) >= math.pi / 2:
+        raise ValueError(f"trim input 'psi' must be in (-90, 90) deg (radians: |psi| < pi/2), "
+                         f"got {psi!r} rad")
+
+
+def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
+         method: str = "paper", x0=None, n_nodes: int = DEFAULT_NODES) -> TrimResult:
+    """Steady autorotation of one specimen.
+
+    Parameters
+    ----------
+    params : SamaraParams
+        The specimen (see :func:`samara_ctrl.plant.specimen`).
+    psi : float, optional
+        Feathering/roll angle (rad), default 0.
+    cd0 : float, optional
+        Drag coefficient input; default the specimen's ``params.cd0``.
+    w : float, optional
+        Vertical wind (m/s, positive up), default 0.
+    method : {"paper", "newton"}, optional
+        Solver (see module docstring).
+    x0 : array_like, optional
+        Initial guess ``(theta, theta_dot, phi_dot, v0)`` for ``"newton"``.
+    n_nodes : int, optional
+        Quadrature node count.
+
+    Returns
+    -------
+    TrimResult
+
+    Raises
+    ------
+    TrimError
+        If no equilibrium exists or none is found.
+
+    Examples
+    --------
+    >>> from samara_ctrl.plant import specimen, trim
+    >>> t = trim(specimen("norberg"))
+    >>> round(t.theta_deg, 1)
+    20.0
+    """
+    if not isinstance(params, SamaraParams):
+        raise TypeError(f"params must be a SamaraParams (see samara_ctrl.plant.specimen), "
+                        f"got {type(params).__name__}")
+    cd0 = params.cd0 if cd0 is None else cd0
+    _check_inputs(psi, cd0, w)
+    if method == "paper":
+        bt = trim_batch(params.vector(), psi, cd0, w, n_nodes=n_nodes, names=[params.name])
+        x, u, lam, res = bt.x[:, 0], bt.u[:, 0], float(bt.lam[0]), float(bt.residual[0])
+    elif method == "newton":
+        x, u, res = _newton(params, float(psi), float(cd0), float(w), x0, n_nodes)
+        lam = -(x[3] - w) / (x[2] * params.radius)
+    else:
+        raise ValueError(f"unknown trim method {method!r}; use 'paper' or 'newton'")
+    return TrimResult(params.name, np.array(x, dtype=float), np.array(u, dtype=float),
+                      float(lam), float(res), method, params)
+
+
+def _newton(params, psi, cd0, w, x0, n_nodes):
+    model = get_model(n_nodes)
+    p = params.vector()
+    if x0 is None:
+        # continuation in psi from the psi = 0 paper solution
+        start = trim(params, 0.0, cd0, w, method="paper", n_nodes=n_nodes).x
+        n_steps = max(1, int(math.ceil(abs(psi) / math.radians(2.5))))
+        path = np.linspace(0.0, psi, n_steps + 1)[1:]
+        tried = f"Newton continuation in psi from 0 in {n_steps} step(s)"
+    else:
+        start = np.asarray(x0, dtype=float).ravel()
+        if start.shape != (4,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"x0 must be 4 finite numbers {STATES}, got {x0!r}")
+        path = [psi]
+        tried = f"Newton from x0={list(np.round(start, 6))}"
+    z = start[[0, 2, 3]].copy()
+    for psi_k in path:
+        u = np.array([psi_k, cd0, w])
+        z, res = _newton_solve(model, z, u, p)
+        if not res <= RESIDUAL_TOL:
+            raise TrimError(
+                f"no steady autorotation found for specimen {params.name!r} at "
+                f"{_describe(p, u)}: {tried} stalled at psi={math.degrees(psi_k):.3g} deg with "
+                f"scaled residual {res:.3g} > {RESIDUAL_TOL:g}")
+    x = np.array([z[0], 0.0, z[1], z[2]])
+    return x, np.array([psi, cd0, w]), res
+
+
+def _newton_solve(model, z, u, p, max_iter=50):
+    def full(z):
+        return np.array([z[0], 0.0, z[1], z[2]])
+
+    def resid(z):
+        xd = np.asarray(model.f(full(z), u, p)).ravel()
+        return xd[1:], scaled_residual(xd, full(z), p)[0]
+
+    r, res = resid(z)
+    for _ in range(max_iter):
+        if res <= RESIDUAL_TOL * 1e-3:
+            break
+        jac = np.asarray(model.jac(full(z), u, p)[0])[1:][:, [0, 2, 3]]
+        try:
+            dz = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            break
+        t = 1.0
+        while t > 1e-4:
+            zn = z + t * dz
+            if zn[1] > 0 and abs(zn[0]) < math.pi / 2:
+                rn, resn = resid(zn)
+                if np.isfinite(resn) and resn < res:
+                    break
+            t *= 0.5
+        else:
+            break
+        z, r, res = zn, rn, resn
+    return z, res
