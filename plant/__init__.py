@@ -15,3 +15,10 @@ __all__ = [
     "CATALOGUE", "DEFAULT_SPECIMEN", "catalogue", "infer_chord", "specimen", "specimen_info",
     "BatchTrim", "TrimError", "TrimResult", "trim", "trim_batch",
 ]
+
+from .linearize import jacobians, linearize, linearize_batch  # noqa: E402
+from .simulate import SimulationError, simulate  # noqa: E402
+from .system import samara_system  # noqa: E402
+
+__all__ += ["jacobians", "linearize", "linearize_batch", "SimulationError", "simulate",
+            "samara_system"]

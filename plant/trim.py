@@ -110,8 +110,10 @@ def scaled_residual(xdot: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarra
     ``max(|theta_dot|/phi_dot, |theta_ddot|/phi_dot^2, |phi_ddot|/phi_dot^2,
     |v0_dot|/g)``; 0 at an exact equilibrium.
     """
-    xdot = np.atleast_2d(xdot)
-    x = np.atleast_2d(x)
+    xdot = np.asarray(xdot, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        xdot, x = xdot.reshape(-1, 1), x.reshape(-1, 1)
     w2 = np.maximum(x[2] ** 2, 1e-300)
     g = p[PARAM_NAMES.index("g")]
     return np.max(np.vstack([

@@ -1,0 +1,206 @@
+"""The ``samara-ctrl`` command line.
+
+Errors are reported as one line on stderr with exit status 1 (2 for usage
+errors), never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+
+EXIT_ERROR = 1
+
+
+class CLIError(Exception):
+    """A user-facing error: printed as one line, exit status 1."""
+
+
+def _specimen(arg):
+    from samara_ctrl.plant import specimen
+    return specimen(arg)
+
+
+def _deg(arg: str) -> float:
+    try:
+        val = float(arg)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of degrees, got {arg!r}") from None
+    if not math.isfinite(val):
+        raise argparse.ArgumentTypeError(f"expected a finite number of degrees, got {arg!r}")
+    return val
+
+
+def _positive(arg: str) -> float:
+    try:
+        val = float(arg)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {arg!r}") from None
+    if not (math.isfinite(val) and val > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {arg!r}")
+    return val
+
+
+def _x0(arg: str):
+    parts = arg.split(",")
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError(
+            f"--x0 needs 4 comma-separated SI values THETA,THETA_DOT,PHI_DOT,V0 "
+            f"(rad, rad/s, rad/s, m/s), got {arg!r}")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--x0 values must be numbers, got {arg!r}") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"--x0 values must be finite, got {arg!r}")
+    return vals
+
+
+def _fmt_matrix(name, M, rows, cols):
+    width = max(10, *(len(c) + 1 for c in cols))
+    lines = [f"{name} =", " " * 12 + "".join(f"{c:>{width}}" for c in cols)]
+    for r, row in zip(rows, np.atleast_2d(M)):
+        lines.append(f"{r:>12}" + "".join(f"{v:>{width}.4g}" for v in row))
+    return "\n".join(lines)
+
+
+def cmd_trim(args):
+    from samara_ctrl.plant import trim
+    p = _specimen(args.specimen)
+    tr = trim(p, psi=math.radians(args.psi), cd0=args.cd0, method=args.method)
+    if args.json:
+        print(tr.to_json(indent=2))
+    else:
+        print(tr)
+
+
+def cmd_linearize(args):
+    from samara_ctrl.plant import linearize, trim
+    p = _specimen(args.specimen)
+    tr = trim(p, psi=math.radians(args.psi), cd0=args.cd0)
+    lin = linearize(tr)
+    eig = np.linalg.eigvals(lin.A)
+    eig = eig[np.argsort(eig.real)]
+    names = dict(states=lin.state_labels, inputs=lin.input_labels, outputs=lin.output_labels)
+    if args.json:
+        print(json.dumps({
+            "trim": tr.to_dict(), **names,
+            "A": lin.A.tolist(), "B": lin.B.tolist(), "C": lin.C.tolist(), "D": lin.D.tolist(),
+            "eigenvalues": [{"real": float(e.real), "imag": float(e.imag)} for e in eig],
+        }, indent=2))
+        return
+    print(f"Linearisation of {p.name!r} about its trim (deviation variables, SI units):")
+    print(f"  theta={tr.theta_deg:.3f} deg, phi_dot={tr.phi_dot_rev_s:.3f} rev/s, "
+          f"v0={tr.v0:.4f} m/s, lambda={tr.lam:.4f}")
+    print(_fmt_matrix("A", lin.A, names["states"], names["states"]))
+    print(_fmt_matrix("B", lin.B, names["states"], names["inputs"]))
+    print(_fmt_matrix("C", lin.C, names["outputs"], names["states"]))
+    print(_fmt_matrix("D", lin.D, names["outputs"], names["inputs"]))
+    print("eigenvalues of A:")
+    for e in eig:
+        print(f"  {e.real:+.4f} {e.imag:+.4f}j")
+
+
+def cmd_simulate(args):
+    from samara_ctrl.plant import simulate, trim
+    p = _specimen(args.specimen)
+    psi = math.radians(args.psi)
+    resp = simulate(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
+    try:
+        tr = trim(p, psi=psi, cd0=args.cd0)
+    except Exception as exc:  # a transient without an equilibrium is still a transient
+        tr = None
+        print(f"note: no trim to compare with ({exc})", file=sys.stderr)
+    x = resp.states
+    k = int(np.argmin(x[3]))
+    print(f"Simulated {p.name!r} for {args.t_end:g} s from x0={args.x0 or [0, 0, 0, 0]}:")
+    print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.3f} s")
+    print(f"  final: theta={math.degrees(x[0, -1]):.3f} deg, phi_dot={x[2, -1] / (2 * math.pi):.3f} "
+          f"rev/s, v0={x[3, -1]:.4f} m/s")
+    if tr is not None:
+        print(f"  trim:  theta={tr.theta_deg:.3f} deg, phi_dot={tr.phi_dot_rev_s:.3f} rev/s, "
+              f"v0={tr.v0:.4f} m/s")
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["t", "theta", "theta_dot", "phi_dot", "v0"])
+            for i in range(resp.time.size):
+                wr.writerow([f"{resp.time[i]:.6g}"] + [f"{v:.10g}" for v in x[:4, i]])
+        print(f"  wrote {args.csv}")
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        from samara_ctrl.plots import plot_transient
+        fig = plot_transient(resp, labels=["simulation"], trim=tr,
+                             title=f"{p.name}: transient from x0={args.x0 or 'rest'}")
+        fig.savefig(args.plot, dpi=120)
+        print(f"  wrote {args.plot}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr (exit 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="samara-ctrl",
+        description="Samara autorotation model: trim, linearisation and simulation "
+                    "(McConnell & Das 2023). SPECIMEN is a catalogue name (samara-1 ... "
+                    "samara-5, norberg, holden-1, holden-2) or a specimen .toml path.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common(sp):
+        sp.add_argument("specimen", metavar="SPECIMEN", help="catalogue name or .toml path")
+        sp.add_argument("--psi", type=_deg, default=0.0, metavar="DEG",
+                        help="feathering angle psi (deg), default 0")
+        sp.add_argument("--cd0", type=float, default=None,
+                        help="drag coefficient C_D0 input (default: the specimen's)")
+
+    sp = sub.add_parser("trim", help="steady autorotation")
+    common(sp)
+    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.add_argument("--method", choices=["paper", "newton"], default="paper")
+    sp.set_defaults(func=cmd_trim)
+
+    sp = sub.add_parser("linearize", help="exact linearisation about the trim")
+    common(sp)
+    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.set_defaults(func=cmd_linearize)
+
+    sp = sub.add_parser("simulate", help="transient simulation (CVODES)")
+    common(sp)
+    sp.add_argument("--x0", type=_x0, default=None, metavar="THETA,THETA_DOT,PHI_DOT,V0",
+                    help="initial state in SI units (rad, rad/s, rad/s, m/s); default rest")
+    sp.add_argument("--t-end", type=_positive, default=3.0, metavar="S", help="final time (s)")
+    sp.add_argument("--csv", metavar="OUT", help="write t,theta,theta_dot,phi_dot,v0 (SI)")
+    sp.add_argument("--plot", metavar="OUT.png", help="write a four-panel plot")
+    sp.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``samara-ctrl`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from samara_ctrl.plant import SimulationError, SpecimenError, TrimError
+    try:
+        args.func(args)
+    except (SpecimenError, TrimError, SimulationError, CLIError, ValueError, TypeError) as exc:
+        print(f"samara-ctrl: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except OSError as exc:
+        print(f"samara-ctrl: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
