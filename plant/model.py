@@ -283,7 +283,13 @@ def get_model(n_nodes: int = DEFAULT_NODES, with_position: bool = False) -> Sama
     return _build(n_nodes, with_position)
 
 
+def parallel_map(fun: ca.Function, n: int) -> ca.Function:
+    """Map ``fun`` over ``n`` columns; large batches run on two threads."""
+    if n >= 512:
+        return fun.map(n, "thread", 2)
+    return fun.map(n, "serial")
+
+
 @functools.lru_cache(maxsize=None)
 def _mapped(n_nodes, with_position, name, n):
-    fun = getattr(get_model(n_nodes, with_position), name)
-    return fun.map(n, "serial")
+    return parallel_map(getattr(get_model(n_nodes, with_position), name), n)

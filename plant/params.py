@@ -9,6 +9,7 @@ file and the key.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -97,7 +98,8 @@ class SamaraParams:
     source: str = field(default="", compare=False)
 
     def __post_init__(self):
-        where = f"specimen {self.name!r}" + (f" ({self.source})" if self.source else "")
+        # a file's errors start with the file; the API's with the specimen name
+        where = self.source if self.source else f"specimen {self.name!r}"
         if not isinstance(self.name, str) or not self.name:
             raise SpecimenError(f"{where}: 'name' must be a non-empty string, got {self.name!r}")
         for fl in fields(self):
@@ -141,8 +143,12 @@ class SamaraParams:
         return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
 
     def replace(self, **changes) -> "SamaraParams":
-        """Return a copy with ``changes`` applied (validated again)."""
-        return replace(self, **changes)
+        """Return a copy with ``changes`` applied (validated again).
+
+        The copy no longer claims to come from the source file, so an error
+        in ``changes`` names the specimen, not the (blameless) file.
+        """
+        return replace(self, **{"source": "", **changes})
 
     def to_dict(self) -> dict:
         """Plain dict of every field (JSON-serialisable)."""
@@ -165,7 +171,7 @@ class SamaraParams:
         if unknown:
             raise SpecimenError(
                 f"unknown parameter(s) {unknown}; the model's parameters are {list(PARAM_NAMES)}")
-        return replace(base, **params)
+        return base.replace(**params)
 
 
 def params_vector(base: SamaraParams, params: dict | None = None) -> np.ndarray:
@@ -208,25 +214,23 @@ def load_specimen_toml(path) -> tuple[SamaraParams, dict]:
     except (OSError, UnicodeDecodeError) as exc:
         raise SpecimenError(f"{path}: cannot read specimen file ({exc})") from None
     missing = [k for k in SPECIMEN_KEYS["required"] if k not in data]
-    if missing:
-        raise SpecimenError(f"{path}: missing required key(s) {missing}")
     allowed = set(SPECIMEN_KEYS["required"]) | set(SPECIMEN_KEYS["optional"]) | set(SPECIMEN_KEYS["info"])
     unknown = sorted(set(data) - allowed)
+    model_keys = list(SPECIMEN_KEYS["required"]) + list(SPECIMEN_KEYS["optional"])
     if unknown:
-        raise SpecimenError(
-            f"{path}: unknown key(s) {unknown}; allowed keys are "
-            f"{list(SPECIMEN_KEYS['required']) + list(SPECIMEN_KEYS['optional'])}")
+        hints = {k: difflib.get_close_matches(k, model_keys, n=1) for k in unknown}
+        hint = "".join(f"; did you mean {m[0]!r} for {k!r}?" for k, m in hints.items() if m)
+    if missing:
+        extra = f"; unknown key(s) {unknown}{hint}" if unknown else ""
+        raise SpecimenError(f"{path}: missing required key(s) {missing}{extra}")
+    if unknown:
+        raise SpecimenError(f"{path}: unknown key(s) {unknown}{hint}; allowed keys are {model_keys}")
     kw = {k: data[k] for k in SPECIMEN_KEYS["required"] + SPECIMEN_KEYS["optional"] if k in data}
     for key, val in kw.items():
         if key == "name":
             continue
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise SpecimenError(f"{path}: key {key!r} must be a number, got {val!r}")
-    try:
-        params = SamaraParams(source=str(path), **kw)
-    except SpecimenError as exc:
-        # re-word with the file first: "<file>: key 'mass' ..."
-        msg = str(exc).split(": ", 1)[1] if ": " in str(exc) else str(exc)
-        raise SpecimenError(f"{path}: {msg}") from None
+    params = SamaraParams(source=str(path), **kw)
     info = {k: data[k] for k in SPECIMEN_KEYS["info"] if k in data}
     return params, info

@@ -53,7 +53,10 @@ def integrator(grid: tuple, *, n_nodes: int = DEFAULT_NODES, with_position: bool
 
 
 def _check_vec(name, val, n):
-    arr = np.asarray(val, dtype=float).ravel()
+    try:
+        arr = np.asarray(val, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {n} numbers, got {val!r}") from None
     if arr.shape != (n,):
         raise ValueError(f"{name} must have {n} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -115,7 +118,8 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
             raise ValueError("t_eval must be finite, strictly increasing, start at 0 and have "
                              ">= 2 times")
     else:
-        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
+        if (isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.integer, np.floating))
+                or not math.isfinite(t_end) or t_end <= 0):
             raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
         n = n_points if n_points is not None else int(round(t_end * 1000)) + 1
         if int(n) != n or n < 2:

@@ -17,7 +17,7 @@ import numpy as np
 
 from .model import DEFAULT_NODES
 from .params import SamaraParams, SpecimenError, load_specimen_toml
-from .trim import TrimError, _ref_function, solve_lambda
+from .trim import TrimError, solve_lambda
 
 __all__ = ["CATALOGUE", "DEFAULT_SPECIMEN", "specimen", "specimen_info", "catalogue", "infer_chord"]
 
@@ -119,8 +119,8 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
     cd0 = params.cd0 if cd0 is None else cd0
     p = params.replace(chord=1.0).vector()[:, None]
     u = np.array([[psi], [cd0], [0.0]])
-    lam = solve_lambda(p, u, n_nodes=n_nodes, names=[params.name])
-    g_unit = float(np.asarray(_ref_function(n_nodes)(lam[0], 0.0, u, p)[2]).item())
+    lam, g = solve_lambda(p, u, n_nodes=n_nodes, names=[params.name], return_g=True)
+    g_unit = float(g[0])
     if not g_unit > 0:
         raise ValueError(f"{params.name!r}: no positive chord gives theta={math.degrees(theta):.3f} deg "
                          f"(pitch moment has the wrong sign at lambda={lam[0]:.4g})")

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model
+from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model, parallel_map
 from .params import SamaraParams
 
 __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
@@ -53,7 +53,7 @@ __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_
 
 #: The tip-speed-ratio interval searched for the Eq. 20 root.
 LAMBDA_RANGE = (1e-3, 10.0)
-_N_SCAN = 48
+_N_SCAN = 12
 #: Scaled residual accepted as an equilibrium (see :func:`scaled_residual`).
 RESIDUAL_TOL = 1e-9
 _IR = PARAM_NAMES.index("radius")
@@ -65,14 +65,22 @@ class TrimError(RuntimeError):
 
 
 @functools.lru_cache(maxsize=None)
-def _ref_function(n_nodes: int) -> ca.Function:
-    """``ref(lam, theta, u, p) -> [Y, dY/dlam, G, a, b]`` from the model's f.
+def _ref_functions(n_nodes: int) -> dict:
+    """Scale-free evaluations of the model's f used by the paper's procedure.
 
-    Y is phi_ddot per unit phi_dot^2 at the reference state
-    (0, 0, phi_dot, -lam R phi_dot): the Eq. 20 residual divided by I.
-    G is theta_ddot per unit phi_dot^2 there (tan(theta) at trim).
-    a is v0_dot at (theta, 0, 0, 0) and b its increase per unit phi_dot^2
-    along v = -lam R phi_dot: the heave balance is a + b phi_dot^2 = 0.
+    With ``phi_dot`` the reference spin and ``v = -lam R phi_dot``:
+
+    ``yaw(lam, u, p) -> Y``
+        phi_ddot / phi_dot^2 at (0, 0, phi_dot, v): the Eq. 20 residual / I.
+    ``yaw_newton(lam, u, p) -> (Y, dY/dlam, G)``
+        with G = theta_ddot / phi_dot^2 there, i.e. tan(theta) at trim.
+    ``heave(lam, theta, u, p) -> (a, b)``
+        a = v0_dot at (theta, 0, 0, 0) and b its increase per unit
+        phi_dot^2 along v = -lam R phi_dot: the heave balance is
+        a + b phi_dot^2 = 0.
+
+    The reference spin gives a 100 m/s tip speed so the |U| regularisation
+    (EPS_U) is at round-off.
     """
     model = get_model(n_nodes)
     lam = ca.SX.sym("lam")
@@ -81,27 +89,22 @@ def _ref_function(n_nodes: int) -> ca.Function:
     p = ca.SX.sym("p", len(PARAM_NAMES))
     u_air = ca.vertcat(u[0], u[1], 0)          # loads depend on v - w only
     radius = p[_IR]
-    # reference spin with a 100 m/s tip speed, so that the |U| regularisation
-    # (EPS_U) is at round-off; results are rescaled to phi_dot = 1
     w_ref = _TIP_REF / radius
     ref = model.f(ca.vertcat(0, 0, w_ref, -lam * radius * w_ref), u_air, p) / w_ref**2
     y, g = ref[2], ref[1]
     a = model.f(ca.vertcat(theta, 0, 0, 0), u_air, p)[3]
     b = (model.f(ca.vertcat(theta, 0, w_ref, -lam * radius * w_ref), u_air, p)[3] - a) / w_ref**2
-    return ca.Function("samara_trim_ref", [lam, theta, u, p],
-                       [y, ca.jacobian(y, lam), g, a, b])
+    return {
+        "yaw": ca.Function("samara_trim_yaw", [lam, u, p], [y]),
+        "yaw_newton": ca.Function("samara_trim_yaw_newton", [lam, u, p],
+                                  [y, ca.jacobian(y, lam), g]),
+        "heave": ca.Function("samara_trim_heave", [lam, theta, u, p], [a, b]),
+    }
 
 
 @functools.lru_cache(maxsize=None)
-def _ref_mapped(n_nodes: int, n: int) -> ca.Function:
-    return _ref_function(n_nodes).map(n, "serial")
-
-
-def _cols(a, n):
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 1:
-        return np.broadcast_to(a[:, None], (a.shape[0], n))
-    return a
+def _ref_mapped(n_nodes: int, name: str, n: int) -> ca.Function:
+    return parallel_map(_ref_functions(n_nodes)[name], n)
 
 
 def scaled_residual(xdot: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -260,15 +263,12 @@ def trim_batch(p, psi=0.0, cd0=None, w=0.0, *, n_nodes: int = DEFAULT_NODES,
     if cd0 is None:
         raise TypeError("trim_batch needs cd0 (scalar or one per specimen)")
     u = np.vstack([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in (psi, cd0, w)])
-    lam = solve_lambda(p, u, n_nodes=n_nodes, names=names)
-    ref = _ref_mapped(n_nodes, n)
+    lam, g_ref = solve_lambda(p, u, n_nodes=n_nodes, names=names, return_g=True)
     radius = p[_IR]
     zeros = np.zeros(n)
-    out = ref(lam[None, :], zeros[None, :], u, p)
-    g_ref = np.asarray(out[2]).ravel()
     theta = np.arctan(g_ref)
-    out = ref(lam[None, :], theta[None, :], u, p)
-    a, b = np.asarray(out[3]).ravel(), np.asarray(out[4]).ravel()
+    out = _ref_mapped(n_nodes, "heave", n)(lam[None, :], theta[None, :], u, p)
+    a, b = np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
     lift_ok = (b > 0) & (a < 0)
     if not lift_ok.all():
         bad = int(np.flatnonzero(~lift_ok)[0])
@@ -291,7 +291,7 @@ def trim_batch(p, psi=0.0, cd0=None, w=0.0, *, n_nodes: int = DEFAULT_NODES,
     return BatchTrim(x=x, u=u, p=p, lam=lam, residual=res)
 
 
-def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None) -> np.ndarray:
+def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None, return_g: bool = False):
     """Tip-speed ratio of the yaw balance Eq. 20 for each column (vectorised).
 
     The stable root (where the yaw moment changes from decelerating to
@@ -299,25 +299,25 @@ def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None) -> np.ndarra
     :data:`LAMBDA_RANGE` and refined by safeguarded Newton with the exact
     AD derivative.  Independent of a constant chord.
 
+    Parameters
+    ----------
+    p : ndarray, shape (len(PARAM_NAMES), N)
+    u : ndarray, shape (3, N)
+    return_g : bool, optional
+        Also return ``tan(theta)`` at the root.
+
     Raises
     ------
     TrimError
         If a column has no such root.
     """
     n = p.shape[1]
-    ref = _ref_mapped(n_nodes, n)
-    zeros = np.zeros(n)
-
-    def yfun(lam):
-        out = ref(lam[None, :], zeros[None, :], u, p)
-        return np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
-
+    newton = _ref_mapped(n_nodes, "yaw_newton", n)
     # 1. bracket the Eq. 20 root: first sign change - to + on a log grid
     grid = np.geomspace(*LAMBDA_RANGE, _N_SCAN)
-    lam_all = np.repeat(grid, n)
-    ref_scan = _ref_mapped(n_nodes, n * _N_SCAN)
-    ys = np.asarray(ref_scan(lam_all[None, :], np.zeros((1, n * _N_SCAN)),
-                             np.tile(u, _N_SCAN), np.tile(p, _N_SCAN))[0]).reshape(_N_SCAN, n)
+    scan = _ref_mapped(n_nodes, "yaw", n * _N_SCAN)
+    ys = np.asarray(scan(np.repeat(grid, n)[None, :], np.tile(u, _N_SCAN),
+                         np.tile(p, _N_SCAN))).reshape(_N_SCAN, n)
     up = (ys[:-1] < 0) & (ys[1:] >= 0)
     has_root = up.any(axis=0)
     if not has_root.all():
@@ -326,21 +326,24 @@ def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None) -> np.ndarra
     k = np.argmax(up, axis=0)
     lo = grid[k].copy()
     hi = grid[k + 1].copy()
-    # 2. safeguarded Newton (bisection fallback) inside the bracket
-    lam = 0.5 * (lo + hi)
+    # 2. safeguarded Newton (bisection fallback) inside the bracket, on log(lambda)
+    lam = np.sqrt(lo * hi)
     for _ in range(60):
-        y, dy = yfun(lam)
+        out = newton(lam[None, :], u, p)
+        y, dy, g = (np.asarray(o).ravel() for o in out)
         neg = y < 0
         lo = np.where(neg, lam, lo)
         hi = np.where(neg, hi, lam)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = lam - y / dy
-        ok = np.isfinite(step) & (step > lo) & (step < hi)
-        new = np.where(ok, step, 0.5 * (lo + hi))
-        if np.all(np.abs(new - lam) <= 1e-13 * np.abs(lam)):
-            lam = new
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            step = lam * np.exp(-y / (dy * lam))
+        close = np.isfinite(step) & (np.abs(step - lam) <= 1e-13 * lam)
+        ok = close | (np.isfinite(step) & (step >= lo) & (step <= hi))
+        lam = np.where(ok, step, np.sqrt(lo * hi))
+        if np.all(close):
             break
-        lam = new
+    if return_g:
+        out = newton(lam[None, :], u, p)
+        return lam, np.asarray(out[2]).ravel()
     return lam
 
 
