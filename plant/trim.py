@@ -196,11 +196,13 @@ class TrimResult:
     def __str__(self) -> str:
         return (f"Trim of {self.specimen!r} at psi={math.degrees(self.psi):.3f} deg, "
                 f"cd0={self.cd0:.4g}, w={self.w:.3g} m/s ({self.method}):\n"
-                f"  theta   = {self.theta:.6f} rad ({self.theta_deg:.3f} deg)\n"
-                f"  phi_dot = {self.phi_dot:.5f} rad/s ({self.phi_dot_rev_s:.4f} rev/s)\n"
-                f"  v0      = {self.v0:.5f} m/s\n"
-                f"  lambda  = {self.lam:.5f}\n"
-                f"  residual {self.residual:.1e}")
+                f"  theta         = {self.theta:.6f} rad\n"
+                f"  theta_deg     = {self.theta_deg:.3f} deg\n"
+                f"  phi_dot       = {self.phi_dot:.5f} rad/s\n"
+                f"  phi_dot_rev_s = {self.phi_dot_rev_s:.4f} rev/s\n"
+                f"  v0            = {self.v0:.5f} m/s\n"
+                f"  lambda        = {self.lam:.5f}\n"
+                f"  residual      = {self.residual:.1e}")
 
 
 @dataclass(frozen=True)

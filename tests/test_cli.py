@@ -106,7 +106,7 @@ def test_trim_text(capsys):
     assert "Trim of 'norberg' at psi=0.000 deg" in out
     for word in ("theta", "phi_dot", "v0", "lambda", "residual"):
         assert word in out
-    assert "(20.000 deg)" in out           # theta in degrees
+    assert "theta_deg     = 20.000 deg" in out           # theta in degrees
     assert "rev/s" in out                  # phi_dot in rev/s
 
 
