@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_transient"]
+__all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep"]
 
 
 def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
@@ -62,5 +62,98 @@ def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
         axes[0].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+_PARAM_LABEL = {"mass": "m", "radius": "R", "f": "f", "cd0": r"$C_{D_0}$"}
+
+
+def plot_eigen_sweep(sweep, fig=None):
+    """Fig. 10: eigenvalues of A_e, A_e* and A_bar_e in one panel per parameter.
+
+    Parameters
+    ----------
+    sweep : samara_ctrl.stability.EigenSweep
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    k = len(sweep.parameters)
+    if fig is None:
+        fig, _ = plt.subplots(2, (k + 1) // 2, figsize=(11, 8.5))
+    axes = np.asarray(fig.axes).ravel()
+    styles = {"A": ("o", "k", r"$A_e$", 9), "A_star": ("x", "tab:blue", r"$A_e^*$", 22),
+              "A_bar": ("+", "tab:red", r"$\bar A_e$", 28)}
+    for i, (ax, name) in enumerate(zip(axes, sweep.parameters)):
+        for key, (marker, color, label, size) in styles.items():
+            ev = sweep.eig[key][i].ravel()
+            ax.scatter(ev.real, ev.imag, s=size if key != "A" else 10, marker=marker,
+                       c=color if key != "A" else "none", edgecolors=color if key == "A" else None,
+                       linewidths=0.8, label=label)
+        ev = sweep.eig["A"][i]
+        mid = ev.shape[0] // 2
+        ax.scatter(ev[mid].real, ev[mid].imag, s=60, marker="*", c="gold", edgecolors="k",
+                   zorder=5, label="nominal")
+        ax.set_title(f"({'abcd'[i] if i < 4 else i}) {_PARAM_LABEL.get(name, name)} "
+                     f"{int(round(100 * (sweep.factors[0] - 1)))}% .. "
+                     f"+{int(round(100 * (sweep.factors[-1] - 1)))}%")
+        ax.set_xlabel("real part (1/s)")
+        ax.set_ylabel("imaginary part (rad/s)")
+        ax.axvline(0, color="0.6", lw=0.8)
+        ax.grid(True, alpha=0.3)
+        # zoom on the slow (dominant) eigenvalues, as the paper's zoomed views
+        slow = [sweep.eig[key][i][np.abs(sweep.eig[key][i].imag) < 20] for key in styles]
+        slow = np.concatenate([s.ravel() for s in slow])
+        if slow.size:
+            ins = ax.inset_axes([0.55, 0.3, 0.42, 0.4])
+            for key, (marker, color, label, size) in styles.items():
+                ev = sweep.eig[key][i].ravel()
+                ev = ev[np.abs(ev.imag) < 20]
+                ins.scatter(ev.real, ev.imag, s=8, marker=marker,
+                            c=color if key != "A" else "none",
+                            edgecolors=color if key == "A" else None, linewidths=0.6)
+            ins.set_xlim(slow.real.min() - 1, min(0.5, slow.real.max() + 1))
+            ins.set_ylim(-max(1.0, 1.2 * np.abs(slow.imag).max()),
+                         max(1.0, 1.2 * np.abs(slow.imag).max()))
+            ins.tick_params(labelsize=7)
+            ins.set_title("slow eigenvalues", fontsize=7)
+            ins.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper left", fontsize=8)
+    s = sweep.summary()
+    fig.suptitle(f"{sweep.specimen}: eigenvalues under parameter perturbations (paper Fig. 10)\n"
+                 f"largest relative eigenvalue distance: A_e* {s['A_star']['max_relative']:.2f}, "
+                 f"A_bar_e {s['A_bar']['max_relative']:.2f}")
+    fig.tight_layout()
+    return fig
+
+
+def plot_psi_sweep(sweep, fig=None):
+    """Figs. 5-6: steady yaw rate, pitch, vertical velocity and tip-speed ratio over psi."""
+    import matplotlib.pyplot as plt
+
+    if fig is None:
+        fig, _ = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    axes = np.asarray(fig.axes).ravel()
+    psi = np.degrees(sweep.psi)
+    data = [(sweep.phi_dot / (2 * math.pi), r"steady yaw rate $\dot\phi$ (rev/s)", "(5a)"),
+            (np.degrees(sweep.theta), r"steady pitch $\theta$ (deg)", "(5b)"),
+            (sweep.v0, r"terminal velocity $v_0$ (m/s)", "(6a)"),
+            (sweep.lam, r"tip-speed ratio $\lambda$", "(6b)")]
+    for ax, (y, label, tag) in zip(axes, data):
+        ax.plot(psi, y, "-", color="tab:blue", lw=1.8)
+        if not np.all(sweep.stable):
+            ax.plot(psi[~sweep.stable], y[~sweep.stable], "rx", label="unstable")
+        ax.axvline(0, color="0.6", lw=0.8)
+        ax.set_ylabel(label)
+        ax.set_title(f"Fig. {tag}", fontsize=9, loc="left")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[2:]:
+        ax.set_xlabel(r"feathering (roll) angle $\psi$ (deg)")
+    fig.suptitle(f"{sweep.specimen}: steady autorotation over the feathering angle "
+                 "(paper Figs. 5-6)")
     fig.tight_layout()
     return fig
