@@ -42,7 +42,7 @@ def jacobians(x, u, params: SamaraParams, *, n_nodes: int = DEFAULT_NODES,
 
 
 def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
-              n_nodes: int = DEFAULT_NODES, with_position: bool = False,
+              n_nodes: int | None = None, with_position: bool = False,
               name: str | None = None) -> ct.StateSpace:
     """Linearise the samara model exactly about a steady autorotation.
 
@@ -53,6 +53,8 @@ def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, 
         ``(psi, cd0, w)``.
     psi, cd0, w : float, optional
         Inputs for the trim when ``spec`` is not a :class:`TrimResult`.
+    n_nodes : int, optional
+        Quadrature node count (default: the trim's own, else DEFAULT_NODES).
     with_position : bool, optional
         Include the ``phi`` and ``z`` integrator states (set to 0 at the
         operating point; they do not enter the dynamics).
@@ -75,8 +77,10 @@ def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, 
     """
     if isinstance(spec, TrimResult):
         tr = spec
+        n_nodes = tr.n_nodes if n_nodes is None else n_nodes
     else:
         from .system import resolve_params
+        n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
         tr = trim(resolve_params(spec), psi, cd0, w, n_nodes=n_nodes)
     model = get_model(n_nodes, with_position)
     x = tr.x if not with_position else np.concatenate([tr.x, [0.0, 0.0]])

@@ -153,6 +153,7 @@ class TrimResult:
     residual: float
     method: str
     params: SamaraParams = field(repr=False)
+    n_nodes: int = field(default=DEFAULT_NODES, repr=False)
 
     theta = property(lambda self: float(self.x[0]), doc="Pitch (coning) angle (rad).")
     phi_dot = property(lambda self: float(self.x[2]), doc="Yaw rate (rad/s).")
@@ -436,7 +437,7 @@ def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: fl
     else:
         raise ValueError(f"unknown trim method {method!r}; use 'paper' or 'newton'")
     return TrimResult(params.name, np.array(x, dtype=float), np.array(u, dtype=float),
-                      float(lam), float(res), method, params)
+                      float(lam), float(res), method, params, int(n_nodes))
 
 
 def _newton(params, psi, cd0, w, x0, n_nodes):

@@ -289,7 +289,7 @@ class StabilityAnalysis:
 
 
 def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
-            n_nodes: int = DEFAULT_NODES) -> StabilityAnalysis:
+            n_nodes: int | None = None) -> StabilityAnalysis:
     """Analyse the stability of a specimen's autorotation equilibrium.
 
     Parameters
@@ -318,7 +318,9 @@ def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
 
     if isinstance(spec, TrimResult):
         tr = spec
+        n_nodes = tr.n_nodes if n_nodes is None else n_nodes
     else:
+        n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
         params = spec if isinstance(spec, SamaraParams) else None
         if params is None:
             from samara_ctrl.plant import specimen
@@ -359,8 +361,12 @@ def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
     crit["eig_A"] = Criterion.of("eig_A", "Eq. 29", "all eigenvalues of A_e in the left "
                                  "half plane", -max_re, max(e.omega_n for e in eig_A))
     routh = routh_array(cp)
-    crit["routh"] = Criterion.of("routh", "Eq. 30", "Routh first column of Eq. 30 all positive",
-                                 routh.min_first_column_margin, 1.0)
+    # Routh: smallest first-column entry; relative to the largest entry of its own row
+    rows = [np.abs(np.asarray(r, dtype=float)).max() or 1.0 for r in routh.table]
+    rel_routh = min(c / s for c, s in zip(routh.first_column, rows))
+    crit["routh"] = Criterion(
+        "routh", "Eq. 30", "Routh first column of Eq. 30 all positive", bool(routh.stable),
+        float(min(routh.first_column)), float(rel_routh))
     for key, sub in (("eig_A_star_1", parts["A_star_1"]), ("eig_A_star_2", parts["A_star_2"])):
         re = max(np.linalg.eigvals(sub).real)
         crit[key] = Criterion.of(key, "Eq. 32" if key.endswith("1") else "Eq. 35",
