@@ -149,10 +149,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def cmd_report(args):
+    from samara_ctrl.report import write_report
+    res = write_report(args.specimen, args.out, psi=math.radians(args.psi), cd0=args.cd0)
+    for p in res["paths"]:
+        print(f"wrote {p}")
+    d = res["json"]
+    if not res["ok"]:
+        raise CLIError(f"no equilibrium for {d['specimen']!r} (report written to {args.out}): "
+                       f"{d['error']}")
+    crit = d["criteria"]
+    failing = [k for k, c in crit.items() if not c["holds"]]
+    print(f"{d['specimen']}: {'STABLE' if d['stable'] else 'UNSTABLE'}; dominant eigenvalue "
+          f"{d['dominant_eigenvalue']['real']:.3f}, rise time {d['rise_time']:.3f} s; "
+          f"criteria failing: {', '.join(failing) if failing else 'none'}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="samara-ctrl",
-        description="Samara autorotation model: trim, linearisation and simulation "
+        description="Samara autorotation model: trim, linearisation, simulation and stability report "
                     "(McConnell & Das 2023). SPECIMEN is a catalogue name (samara-1 ... "
                     "samara-5, norberg, holden-1, holden-2) or a specimen .toml path.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -183,6 +199,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--csv", metavar="OUT", help="write t,theta,theta_dot,phi_dot,v0 (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a four-panel plot")
     sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("report", help="stability margin report (HTML, Markdown, JSON)")
+    common(sp)
+    sp.add_argument("--out", required=True, metavar="DIR",
+                    help="folder for report.html, report.md and report.json")
+    sp.set_defaults(func=cmd_report)
     return parser
 
 
@@ -191,9 +213,11 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from samara_ctrl.plant import SimulationError, SpecimenError, TrimError
+    from samara_ctrl.report import ReportError
     try:
         args.func(args)
-    except (SpecimenError, TrimError, SimulationError, CLIError, ValueError, TypeError) as exc:
+    except (SpecimenError, TrimError, SimulationError, ReportError, CLIError, ValueError,
+            TypeError) as exc:
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except OSError as exc:
