@@ -1,0 +1,194 @@
+"""Which steady references the actuators can reach, and the trims that hold them.
+
+A reference ``(theta_ref, v0_ref)`` is reachable in steady state when some
+input inside the actuator box gives an equilibrium with those values.  The
+maps come from batched trims of the one model over the input box.  Which
+inputs a loop may move:
+
+``"pitch"``  theta through psi (cd0 held at its trim value);
+``"heave"``  v0 through cd0 (psi held);
+``"heave-psi"`` v0 through psi (cd0 held) - often NOT reachable: the
+             psi -> v0 map is not monotonic (Fig. 6(a));
+``"mimo"``   theta and v0 through psi and cd0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq, least_squares
+
+from samara_ctrl.plant import TrimError, trim, trim_batch
+
+__all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "LOOPS"]
+
+LOOPS = ("pitch", "heave", "heave-psi", "mimo")
+
+
+class UnreachableReference(ValueError):
+    """A reference the actuator limits cannot hold in steady state."""
+
+
+@dataclass(frozen=True)
+class SteadyMap:
+    """Steady theta and v0 over one input's range (the other input held).
+
+    Attributes
+    ----------
+    input : str  ("psi" or "cd0")
+    values : ndarray   input values
+    theta, v0 : ndarray  steady states (rad, m/s)
+    """
+
+    input: str
+    values: np.ndarray
+    theta: np.ndarray
+    v0: np.ndarray
+
+    def range(self, output: str) -> tuple:
+        y = self.theta if output == "theta" else self.v0
+        return float(np.min(y)), float(np.max(y))
+
+    def gain(self, output: str, at: float) -> float:
+        """Local steady-state gain d(output)/d(input) at input value ``at``."""
+        y = self.theta if output == "theta" else self.v0
+        return float(np.interp(at, self.values, np.gradient(y, self.values)))
+
+
+def steady_map(cplant, input: str, n: int = 121, held=None) -> SteadyMap:
+    """Steady theta and v0 as one input sweeps its actuator range (batched trims)."""
+    p = cplant.params
+    tr0 = trim(p)
+    if input == "psi":
+        vals = np.linspace(cplant.servo.lower, cplant.servo.upper, n)
+        psi, cd0 = vals, np.full(n, tr0.cd0 if held is None else held)
+    elif input == "cd0":
+        vals = np.linspace(cplant.drag.lower, cplant.drag.upper, n)
+        psi, cd0 = np.full(n, tr0.psi if held is None else held), vals
+    else:
+        raise ValueError(f"input must be 'psi' or 'cd0', got {input!r}")
+    bt = trim_batch(np.repeat(p.vector()[:, None], n, axis=1), psi, cd0)
+    return SteadyMap(input, vals, bt.x[0], bt.x[3])
+
+
+def _fmt_range(lo, hi, output):
+    if output == "theta":
+        return f"[{math.degrees(lo):.2f}, {math.degrees(hi):.2f}] deg"
+    return f"[{lo:.4f}, {hi:.4f}] m/s"
+
+
+def reference_trim(cplant, loop: str, theta_ref: float | None = None,
+                   v0_ref: float | None = None):
+    """The trim that holds a reference, or :class:`UnreachableReference`.
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+    loop : {"pitch", "heave", "heave-psi", "mimo"}
+    theta_ref : float, optional
+        Pitch reference (rad) for ``pitch`` and ``mimo``.
+    v0_ref : float, optional
+        Vertical-velocity reference (m/s, < 0 descending) for the heave
+        loops and ``mimo``.
+
+    Returns
+    -------
+    TrimResult
+        Verified equilibrium whose inputs lie in the actuator box.
+
+    Raises
+    ------
+    UnreachableReference
+        With the reachable range found from trims over the input box.
+    """
+    if loop not in LOOPS:
+        raise ValueError(f"unknown loop {loop!r}; use one of {LOOPS}")
+    p = cplant.params
+    tr0 = trim(p)
+    if loop == "pitch":
+        return _solve_1d(cplant, "psi", "theta", theta_ref, tr0)
+    if loop == "heave":
+        return _solve_1d(cplant, "cd0", "v0", v0_ref, tr0)
+    if loop == "heave-psi":
+        return _solve_1d(cplant, "psi", "v0", v0_ref, tr0)
+    return _solve_2d(cplant, theta_ref, v0_ref, tr0)
+
+
+def _solve_1d(cplant, input, output, ref, tr0):
+    if ref is None or not math.isfinite(ref):
+        raise ValueError(f"a finite {output}_ref is needed for this loop, got {ref!r}")
+    m = steady_map(cplant, input)
+    y = m.theta if output == "theta" else m.v0
+    lo, hi = m.range(output)
+    d = y - ref
+    cross = np.flatnonzero(np.sign(d[:-1]) * np.sign(d[1:]) <= 0)
+    if cross.size == 0:
+        box = ((cplant.servo.lower, cplant.servo.upper) if input == "psi"
+               else (cplant.drag.lower, cplant.drag.upper))
+        shown = (f"[{math.degrees(box[0]):.1f}, {math.degrees(box[1]):.1f}] deg" if input == "psi"
+                 else f"[{box[0]:.3g}, {box[1]:.3g}]")
+        ref_s = f"{math.degrees(ref):.3f} deg" if output == "theta" else f"{ref:.4f} m/s"
+        raise UnreachableReference(
+            f"{output} reference {ref_s} is not reachable in steady state through {input} "
+            f"within its limits {shown} for {cplant.params.name!r}: the reachable {output} range "
+            f"is {_fmt_range(lo, hi, output)} (from {m.values.size} trims over the input box)")
+    # the crossing nearest the nominal input
+    nominal = tr0.psi if input == "psi" else tr0.cd0
+    k = cross[np.argmin(np.abs(m.values[cross] - nominal))]
+    held = {"psi": tr0.psi, "cd0": tr0.cd0}
+
+    def resid(v):
+        kw = dict(held)
+        kw[input] = v
+        t = trim(p_, kw["psi"], kw["cd0"])
+        return (t.theta if output == "theta" else t.v0) - ref
+
+    p_ = cplant.params
+    v = brentq(resid, m.values[k], m.values[k + 1], xtol=1e-14, rtol=1e-13)
+    kw = dict(held)
+    kw[input] = v
+    return trim(p_, kw["psi"], kw["cd0"])
+
+
+def _solve_2d(cplant, theta_ref, v0_ref, tr0):
+    for name, v in (("theta_ref", theta_ref), ("v0_ref", v0_ref)):
+        if v is None or not math.isfinite(v):
+            raise ValueError(f"a finite {name} is needed for the mimo loop, got {v!r}")
+    p = cplant.params
+    lb = np.array([cplant.servo.lower, cplant.drag.lower])
+    ub = np.array([cplant.servo.upper, cplant.drag.upper])
+    scale = np.array([abs(theta_ref) + 0.1, abs(v0_ref) + 0.1])
+
+    def resid(z):
+        try:
+            t = trim(p, z[0], z[1])
+        except TrimError:
+            return np.array([10.0, 10.0])
+        return (np.array([t.theta, t.v0]) - [theta_ref, v0_ref]) / scale
+
+    best = None
+    for start in ([tr0.psi, tr0.cd0], [0.5 * lb[0], tr0.cd0], [0.5 * ub[0], tr0.cd0],
+                  [tr0.psi, 0.5 * (lb[1] + ub[1])]):
+        sol = least_squares(resid, np.clip(start, lb, ub), bounds=(lb, ub), xtol=1e-14,
+                            ftol=1e-14, gtol=1e-14)
+        if best is None or sol.cost < best.cost:
+            best = sol
+        if best.cost < 1e-20:
+            break
+    if best.cost > 1e-16:
+        # describe the reachable set from a grid of trims over the input box
+        n = 25
+        P, C = np.meshgrid(np.linspace(lb[0], ub[0], n), np.linspace(lb[1], ub[1], n))
+        bt = trim_batch(np.repeat(p.vector()[:, None], n * n, axis=1), P.ravel(), C.ravel())
+        raise UnreachableReference(
+            f"reference theta={math.degrees(theta_ref):.3f} deg, v0={v0_ref:.4f} m/s is not "
+            f"reachable in steady state for {p.name!r} with psi in "
+            f"[{math.degrees(lb[0]):.1f}, {math.degrees(ub[0]):.1f}] deg and cd0 in "
+            f"[{lb[1]:.3g}, {ub[1]:.3g}]: over that box theta spans "
+            f"{_fmt_range(bt.x[0].min(), bt.x[0].max(), 'theta')} and v0 spans "
+            f"{_fmt_range(bt.x[3].min(), bt.x[3].max(), 'v0')}, but not this combination "
+            f"(closest: theta={math.degrees(trim(p, *best.x).theta):.3f} deg, "
+            f"v0={trim(p, *best.x).v0:.4f} m/s)")
+    return trim(p, best.x[0], best.x[1])

@@ -1,0 +1,263 @@
+"""Sampled-data closed loop: a discrete controller, a zero-order hold, and the
+continuous controlled plant integrated accurately between samples.
+
+python-control cannot interconnect a continuous plant with a discrete
+controller, so this module runs the loop itself:
+
+* at each sample ``t_k`` the controller sees the state ``x(t_k)`` and the
+  reference ``r(t_k)`` and returns the actuator commands;
+* the commands are held constant (ZOH) over ``[t_k, t_k + dt]``;
+* the plant (samara + actuators, :func:`samara_ctrl.controllers.controlled_plant`)
+  is integrated by CVODES over the interval with the wind ``w(t)``
+  interpolated linearly between the sample times.
+
+The result is a python-control :class:`~control.TimeResponseData` with named
+states and inputs, plus the controller's solve times and fallbacks.
+
+Vertical gusts are :func:`gust_step`, :func:`gust_one_minus_cos` and
+:func:`dryden_turbulence` (seeded).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import control as ct
+import numpy as np
+
+__all__ = ["Gust", "gust_step", "gust_one_minus_cos", "dryden_turbulence", "no_gust",
+           "simulate_closed_loop", "ClosedLoopResult", "interval_integrator"]
+
+
+# ----------------------------------------------------------------------
+# gusts
+# ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Gust:
+    """A vertical wind profile ``w(t)`` (m/s, positive up) with a description."""
+
+    fn: object
+    description: str
+
+    def __call__(self, t):
+        return self.fn(np.asarray(t, dtype=float))
+
+
+def no_gust() -> Gust:
+    """Still air."""
+    return Gust(lambda t: np.zeros_like(t), "no gust")
+
+
+def gust_step(t0: float, amplitude: float) -> Gust:
+    """A step of ``amplitude`` m/s at ``t0`` s."""
+    return Gust(lambda t: np.where(t >= t0, amplitude, 0.0),
+                f"step of {amplitude:g} m/s at t={t0:g} s")
+
+
+def gust_one_minus_cos(t0: float, duration: float, peak: float) -> Gust:
+    """A 1-cos gust: ``peak/2 (1 - cos(2 pi (t - t0)/duration))`` on ``[t0, t0 + duration]``."""
+    if not duration > 0:
+        raise ValueError(f"gust duration must be > 0 s, got {duration!r}")
+
+    def fn(t):
+        s = (t - t0) / duration
+        return np.where((s >= 0) & (s <= 1), 0.5 * peak * (1 - np.cos(2 * np.pi * s)), 0.0)
+
+    return Gust(fn, f"1-cos gust peaking at {peak:g} m/s over {duration:g} s from t={t0:g} s")
+
+
+def dryden_turbulence(sigma: float, length_scale: float = 5.0, airspeed: float = 1.0,
+                      t_end: float = 10.0, dt: float = 0.005, seed: int = 0) -> Gust:
+    """Seeded Dryden-like vertical turbulence.
+
+    White noise through the first-order Dryden shaping filter
+    ``H(s) = sigma sqrt(2 L / (pi V)) / (1 + (L/V) s)``, sampled at ``dt``
+    and interpolated linearly; the same seed gives the same gust.
+
+    Parameters
+    ----------
+    sigma : float
+        RMS vertical gust (m/s).
+    length_scale : float
+        Turbulence scale length L (m).
+    airspeed : float
+        Speed V (m/s) at which the samara crosses the turbulence.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(math.ceil(t_end / dt)) + 2
+    a = math.exp(-airspeed * dt / length_scale)
+    noise = rng.standard_normal(n)
+    w = np.zeros(n)
+    gain = sigma * math.sqrt(1 - a * a)       # stationary RMS = sigma
+    for k in range(1, n):
+        w[k] = a * w[k - 1] + gain * noise[k]
+    tt = np.arange(n) * dt
+    return Gust(lambda t: np.interp(t, tt, w),
+                f"Dryden turbulence sigma={sigma:g} m/s, L={length_scale:g} m, seed={seed}")
+
+
+# ----------------------------------------------------------------------
+# the loop
+# ----------------------------------------------------------------------
+@functools.lru_cache(maxsize=16)
+def interval_integrator(f: ca.Function, dt: float, substeps: int, rtol: float = 1e-8,
+                        atol: float = 1e-10) -> ca.Function:
+    """CVODES over one sample interval with ZOH commands and linear wind.
+
+    ``F(x0, [u_cmd(2), w0, w1, p]) -> X`` at ``substeps`` equally spaced
+    times in ``(0, dt]``.
+    """
+    nx = f.size1_in(0)
+    npar = f.size1_in(2)
+    x = ca.SX.sym("x", nx)
+    q = ca.SX.sym("q", 4 + npar)
+    t = ca.SX.sym("t")
+    w = q[2] + (q[3] - q[2]) * t / dt
+    ode = f(x, ca.vertcat(q[0], q[1], w), q[4:])
+    grid = [dt * (k + 1) / substeps for k in range(substeps)]
+    return ca.integrator("samara_zoh", "cvodes", {"x": x, "p": q, "t": t, "ode": ode}, 0.0, grid,
+                         {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """A sampled-data closed-loop run.
+
+    Attributes
+    ----------
+    response : control.TimeResponseData
+        Fine-grid response: states ``theta, theta_dot, phi_dot, v0, psi, cd0``,
+        inputs ``psi_cmd, cd0_cmd, w``, outputs the states and ``lambda``.
+    t_samples : ndarray
+        Controller sample times (s).
+    u_samples : ndarray, shape (2, n)
+        Commands held over each interval.
+    ref_samples : ndarray, shape (2, n)
+        References ``(theta_ref, v0_ref)`` at the samples (NaN where a
+        channel has no reference).
+    solve_times : ndarray
+        Controller wall time per sample (s).
+    fallbacks : int
+        Samples where the controller reported a fallback.
+    wall_time : float
+        Whole run (s).
+    """
+
+    response: ct.TimeResponseData
+    t_samples: np.ndarray
+    u_samples: np.ndarray
+    ref_samples: np.ndarray
+    solve_times: np.ndarray
+    fallbacks: int
+    wall_time: float
+    controller: str = ""
+    notes: list = field(default_factory=list)
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated time divided by wall time (> 1 is faster than real time)."""
+        return float(self.response.time[-1] / self.wall_time)
+
+
+def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, x0=None,
+                         trim=None, gust=None, reference=None, substeps: int = 4,
+                         rtol: float = 1e-8, atol: float = 1e-10) -> ClosedLoopResult:
+    """Run a discrete controller against the continuous controlled plant (ZOH).
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        From :func:`samara_ctrl.controllers.controlled_plant`.
+    controller : callable
+        ``controller(t, x, ref) -> (psi_cmd, cd0_cmd)`` with ``x`` the
+        6-state of the controlled plant at the sample and ``ref`` the
+        ``(theta_ref, v0_ref)`` pair.  It may have ``reset()``, and a
+        ``fallbacks`` counter; ``controller.name`` labels the result.
+    t_end : float
+        Duration (s).
+    dt : float
+        Sample time (s), default 0.02 (50 Hz).
+    x0 : array_like, optional
+        Initial 6-state; default the trim with the actuators at rest.
+    trim : TrimResult, optional
+        Operating point (default: the specimen's trim).
+    gust : Gust or callable, optional
+        Vertical wind ``w(t)`` (default still air).
+    reference : callable, optional
+        ``reference(t) -> (theta_ref, v0_ref)``; default the trim.
+    substeps : int
+        Output points per sample interval.
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    from samara_ctrl.plant import trim as do_trim
+
+    if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    if not (isinstance(t_end, (int, float)) and t_end > 0 and math.isfinite(t_end)):
+        raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
+    tr = trim if trim is not None else do_trim(cplant.params)
+    xe, ue = cplant.equilibrium(tr)
+    x = xe.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    if x.shape != (6,):
+        raise ValueError(f"x0 must have 6 entries {cplant.states}, got {x.shape}")
+    gust = gust or no_gust()
+    reference = reference or (lambda t: (tr.theta, tr.v0))
+    n = int(round(t_end / dt))
+    F = interval_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
+    p = cplant.p
+    if hasattr(controller, "reset"):
+        controller.reset()
+    ts, us, rs, times = [], [], [], []
+    t_fine, x_fine, u_fine = [0.0], [x.copy()], []
+    t_wall = time.perf_counter()
+    for k in range(n):
+        t = k * dt
+        ref = np.asarray(reference(t), dtype=float)
+        t0 = time.perf_counter()
+        u = np.asarray(controller(t, x.copy(), ref), dtype=float).ravel()
+        times.append(time.perf_counter() - t0)
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            raise RuntimeError(f"controller {getattr(controller, 'name', controller)!r} returned "
+                               f"{u!r} at t={t:.3f} s; expected 2 finite commands (psi_cmd, cd0_cmd)")
+        w0, w1 = float(gust(t)), float(gust(t + dt))
+        X = np.asarray(F(x0=x, p=np.concatenate([u, [w0, w1], p]))["xf"])
+        if not np.all(np.isfinite(X)):
+            raise RuntimeError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
+        sub = t + dt * (np.arange(substeps) + 1) / substeps
+        t_fine.extend(sub)
+        x_fine.extend(X.T)
+        u_fine.extend([u] * substeps)
+        x = X[:, -1].copy()
+        ts.append(t)
+        us.append(u)
+        rs.append(ref)
+        if abs(x[0]) >= math.pi / 2:
+            raise RuntimeError(f"closed loop reached |theta| >= 90 deg at t={t + dt:.3f} s")
+    wall = time.perf_counter() - t_wall
+    t_fine = np.asarray(t_fine)
+    xs = np.asarray(x_fine).T
+    u_fine = [us[0]] + u_fine
+    uc = np.asarray(u_fine).T
+    ws = np.asarray(gust(t_fine), dtype=float) * np.ones_like(t_fine)
+    inputs = np.vstack([uc, ws])
+    # outputs from the model's own output map (lambda of Eq. 14)
+    from samara_ctrl.plant import get_model
+    h = get_model(cplant.n_nodes).h.map(t_fine.size)
+    y = np.asarray(h(xs[:4], np.vstack([xs[4], xs[5], ws]),
+                     np.repeat(p[:, None], t_fine.size, axis=1)))
+    outputs = np.vstack([xs, y[-1]])
+    resp = ct.TimeResponseData(
+        t_fine, outputs, xs, inputs, output_labels=list(cplant.states) + ["lambda"],
+        state_labels=list(cplant.states), input_labels=list(cplant.inputs),
+        sysname=f"{cplant.params.name} + {getattr(controller, 'name', 'controller')}",
+        title=f"{cplant.params.name}: sampled-data closed loop at {1 / dt:g} Hz")
+    return ClosedLoopResult(resp, np.asarray(ts), np.asarray(us).T, np.asarray(rs).T,
+                            np.asarray(times), int(getattr(controller, "fallbacks", 0)), wall,
+                            getattr(controller, "name", type(controller).__name__))
