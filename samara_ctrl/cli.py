@@ -165,6 +165,64 @@ def cmd_report(args):
           f"criteria failing: {', '.join(failing) if failing else 'none'}")
 
 
+def cmd_closed_loop(args):
+    from samara_ctrl.scenarios import run_scenario
+    for path in (args.json, args.csv, args.plot):
+        if path:
+            _check_writable(path)
+    out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,
+                       t_end=args.t_end, solver=args.solver)
+    m, res = out["metrics"], out["result"]
+    verdict = "criteria HOLD" if m["criteria_hold"] else "criteria FAIL"
+    print(f"{m['specimen']} {m['scenario']} with {m['controller']} (loop {m['loop']}): {verdict}")
+    if m["scenario"] == "gust":
+        pd, ol = m["peak_deviation"], m["open_loop_peak_deviation"]
+        print(f"  peak deviation: theta {pd['theta_deg']:.3f} deg (open loop {ol['theta_deg']:.3f}),"
+              f" v0 {pd['v0']:.4f} m/s (open loop {ol['v0']:.4f})")
+    else:
+        st = m["settling_time"]
+        print(f"  settling time {'never' if st is None else f'{st:.3f} s'}, overshoot "
+              f"{m['overshoot']:.1f} %, steady error {m['steady_error']:.4g} {m['steady_error_unit']}")
+    s = m["solve_time_ms"]
+    print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
+          f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(m, fh, indent=1)
+        print(f"  wrote {args.json}")
+    if args.csv:
+        r = res.response
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["t"] + list(r.state_labels) + list(r.input_labels))
+            for i in range(r.time.size):
+                wr.writerow([f"{r.time[i]:.6g}"] + [f"{v:.10g}" for v in r.states[:, i]]
+                            + [f"{v:.10g}" for v in r.inputs[:, i]])
+        print(f"  wrote {args.csv}")
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        from samara_ctrl.controllers import controlled_plant
+        from samara_ctrl.plots import plot_closed_loop
+        runs = [(m["controller"], res)]
+        if "open_loop" in out:
+            runs.append(("open loop", out["open_loop"]))
+        fig = plot_closed_loop(runs, controlled_plant(args.specimen),
+                               title=f"{m['specimen']}: {m['scenario']}, {m['controller']} "
+                                     f"(loop {m['loop']}) - {verdict}")
+        fig.savefig(args.plot, dpi=100)
+        print(f"  wrote {args.plot}")
+
+
+def _check_writable(path):
+    import os
+    d = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(d):
+        raise CLIError(f"{path}: folder {d} does not exist")
+    if os.path.isdir(path):
+        raise CLIError(f"{path}: is a folder, not a file")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="samara-ctrl",
@@ -205,6 +263,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, metavar="DIR",
                     help="folder for report.html, report.md and report.json")
     sp.set_defaults(func=cmd_report)
+
+    sp = sub.add_parser("closed-loop", help="closed-loop scenario (open loop, LQR or MPC)")
+    sp.add_argument("specimen", metavar="SPECIMEN", help="catalogue name or .toml path")
+    sp.add_argument("--controller", choices=["open", "lqr", "mpc"], default="lqr")
+    sp.add_argument("--scenario", choices=["heave-step", "pitch-step", "gust"], required=True)
+    sp.add_argument("--loop", choices=["pitch", "heave", "heave-psi", "mimo"], default=None,
+                    help="loop to close (default: heave for heave-step, pitch for pitch-step, "
+                         "mimo for gust)")
+    sp.add_argument("--solver", default=None, help="MPC solver (see samara_ctrl.controllers.mpc)")
+    sp.add_argument("--t-end", type=_positive, default=4.0, metavar="S", help="duration (s)")
+    sp.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
+    sp.add_argument("--csv", metavar="OUT", help="write t, states and inputs (SI)")
+    sp.add_argument("--plot", metavar="OUT.png", help="write a six-panel plot")
+    sp.set_defaults(func=cmd_closed_loop)
     return parser
 
 
@@ -217,7 +289,7 @@ def main(argv=None) -> int:
     try:
         args.func(args)
     except (SpecimenError, TrimError, SimulationError, ReportError, CLIError, ValueError,
-            TypeError) as exc:
+            TypeError, RuntimeError) as exc:
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except OSError as exc:

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep"]
+__all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep", "plot_closed_loop"]
 
 
 def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
@@ -155,5 +155,59 @@ def plot_psi_sweep(sweep, fig=None):
         ax.set_xlabel(r"feathering (roll) angle $\psi$ (deg)")
     fig.suptitle(f"{sweep.specimen}: steady autorotation over the feathering angle "
                  "(paper Figs. 5-6)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_closed_loop(runs, cplant=None, title=None, fig=None):
+    """Closed-loop responses: theta, v0, phi_dot, psi, cd0 and the wind.
+
+    Parameters
+    ----------
+    runs : list of (label, ClosedLoopResult)
+    cplant : ControlledPlant, optional
+        Draws the actuator limits.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    if fig is None:
+        fig, _ = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
+    ax = np.asarray(fig.axes).ravel()
+    for k, (label, res) in enumerate(runs):
+        r = res.response
+        t, x, u = r.time, r.states, r.inputs
+        style = ["-", "--", "-.", ":"][k % 4]
+        ax[0].plot(t, np.degrees(x[0]), style, label=label)
+        ax[1].plot(t, x[3], style, label=label)
+        ax[2].plot(t, x[2] / (2 * math.pi), style, label=label)
+        ax[3].plot(t, np.degrees(x[4]), style, label=f"{label}")
+        ax[4].plot(t, x[5], style, label=f"{label}")
+        if k == 0:
+            ax[5].plot(t, u[2], "k-", label="w")
+            ref = res.ref_samples
+            if np.all(np.isfinite(ref)):
+                ax[0].step(res.t_samples, np.degrees(ref[0]), "k:", where="post", lw=1,
+                           label="reference")
+                ax[1].step(res.t_samples, ref[1], "k:", where="post", lw=1, label="reference")
+    if cplant is not None:
+        for a, lo, hi, sc in ((ax[3], cplant.servo.lower, cplant.servo.upper, 180 / math.pi),
+                              (ax[4], cplant.drag.lower, cplant.drag.upper, 1.0)):
+            for v in (lo, hi):
+                a.axhline(v * sc, color="r", lw=0.8, ls="--")
+    labels = [r"pitch $\theta$ (deg)", r"vertical velocity $v_0$ (m/s)",
+              r"yaw rate $\dot\phi$ (rev/s)", r"feathering $\psi$ (deg)",
+              r"drag coefficient $C_{D_0}$", r"vertical wind $w$ (m/s)"]
+    for a, lab in zip(ax, labels):
+        a.set_ylabel(lab)
+        a.grid(True, alpha=0.3)
+    for a in ax[3:]:
+        a.set_xlabel("time t (s)")
+    ax[0].legend(fontsize=8, loc="best")
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     return fig
