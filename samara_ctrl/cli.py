@@ -151,7 +151,8 @@ class _Parser(argparse.ArgumentParser):
 
 def cmd_report(args):
     from samara_ctrl.report import write_report
-    res = write_report(args.specimen, args.out, psi=math.radians(args.psi), cd0=args.cd0)
+    res = write_report(args.specimen, args.out, psi=math.radians(args.psi), cd0=args.cd0,
+                       controller=args.controller)
     for p in res["paths"]:
         print(f"wrote {p}")
     d = res["json"]
@@ -262,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(sp)
     sp.add_argument("--out", required=True, metavar="DIR",
                     help="folder for report.html, report.md and report.json")
+    sp.add_argument("--controller", choices=["lqr"], default=None,
+                    help="add a controller section (LQR designs: poles and loop margins)")
     sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser("closed-loop", help="closed-loop scenario (open loop, LQR or MPC)")

@@ -56,7 +56,15 @@ def _jsonable(obj):
     return obj
 
 
-def build_report(spec, psi: float = 0.0, cd0: float | None = None) -> dict:
+def controller_section(p, tr) -> dict:
+    """LQR designs (pitch, heave, MIMO): closed-loop poles and loop margins."""
+    from samara_ctrl.controllers import controlled_plant, design_lqr
+    cp = controlled_plant(p)
+    return {loop: design_lqr(cp, loop, trim=tr).summary() for loop in ("pitch", "heave", "mimo")}
+
+
+def build_report(spec, psi: float = 0.0, cd0: float | None = None,
+                 controller: str | None = None) -> dict:
     """Analyse ``spec`` and return the report content (JSON-ready dict plus figures).
 
     Returns
@@ -99,7 +107,11 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None) -> dict:
         "transient": _png(plot_transient(transient, labels=["from rest"], trim=tr,
                                          title=f"{p.name}: transient from rest")),
     }
+    if controller not in (None, "lqr"):
+        raise ReportError(f"controller section: only 'lqr' is supported, got {controller!r}")
+    ctrl = controller_section(p, tr) if controller == "lqr" else None
     out = {**head, "status": "ok", **data, "appendix_check": appendix,
+           **({"controller": ctrl} if ctrl else {}),
            "fig10_sweep": {"parameters": list(sweep.parameters), "span": 0.3,
                            "points": int(sweep.factors.size), "summary": sweep.summary()},
            "psi_sweep": psis.to_dict(),
@@ -212,6 +224,27 @@ def _sections(d: dict) -> list:
           f"{sw['A_bar']['median_relative']:.3f}"]])))
     S.append(("", "text", f"A_e* is closer than Ā_e at {100 * sw['fraction_A_star_better']:.0f}% of the "
                           f"{4 * d['fig10_sweep']['points']} sweep points (±30% in m, R, f, C_D0)."))
+    if d.get("controller"):
+        rows = []
+        for loop, c in d["controller"].items():
+            for ch, m in c["margins"].items():
+                if ch == "mimo_disk_margin":
+                    rows.append([c["name"], "MIMO (both inputs)", "–", "–", "–",
+                                 f"{m['disk_margin']:.3f}", _fmt(m["disk_gain_margin_db"]),
+                                 _fmt(m["disk_phase_margin_deg"])])
+                    continue
+                rows.append([c["name"], ch, _fmt(m["gain_margin_up_db"]),
+                             _fmt(m["gain_margin_down_db"]), _fmt(m["phase_margin_deg"]),
+                             f"{m['disk_margin']:.3f}", _fmt(m["disk_gain_margin_db"]),
+                             _fmt(m["disk_phase_margin_deg"])])
+        S.append(("Controllers: LQR loop margins (broken at the plant input, 50 Hz)", "table", (
+            ["design", "loop", "GM up (dB)", "GM down (dB)", "PM (deg)", "disk margin",
+             "disk GM (dB)", "disk PM (deg)"], rows)))
+        S.append(("Controllers: closed-loop poles (equivalent continuous, 1/s)", "table", (
+            ["design", "poles"],
+            [[c["name"], ", ".join(f"{q['real']:.1f}{q['imag']:+.1f}j"
+                                   for q in c["closed_loop_poles"])]
+             for c in d["controller"].values()])))
     S.append(("Fig. 10: eigenvalues under ±30% perturbations", "figure", "fig10"))
     S.append(("Figs. 5–6: steady state over the feathering angle ψ", "figure", "psi"))
     S.append(("Transient from rest (Figs. 7–8)", "figure", "transient"))
@@ -304,7 +337,8 @@ def _check_ours(path: Path):
                           f"overwrite it (choose another --out folder)")
 
 
-def write_report(spec, out_dir, psi: float = 0.0, cd0: float | None = None) -> dict:
+def write_report(spec, out_dir, psi: float = 0.0, cd0: float | None = None,
+                 controller: str | None = None) -> dict:
     """Write ``report.html``, ``report.md`` and ``report.json`` into ``out_dir``.
 
     Parameters
@@ -332,7 +366,7 @@ def write_report(spec, out_dir, psi: float = 0.0, cd0: float | None = None) -> d
     paths = [out / name for name in REPORT_FILES]
     for p in paths:
         _check_ours(p)
-    content = build_report(spec, psi, cd0)
+    content = build_report(spec, psi, cd0, controller)
     texts = [render_html(content), render_markdown(content),
              json.dumps(content["json"], indent=1, allow_nan=False)]
     try:

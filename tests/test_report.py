@@ -100,3 +100,13 @@ def test_cli_report_without_equilibrium_says_why_and_fails(tmp_path, capsys):
     d = json.loads((tmp_path / "rep" / "report.json").read_text())
     assert d["status"] == "no equilibrium" and "Eq. 27" in d["error"]
     assert "No equilibrium" in (tmp_path / "rep" / "report.html").read_text()
+
+
+def test_report_controller_section(tmp_path):
+    res = write_report("norberg", tmp_path, controller="lqr")
+    d = res["json"]
+    assert set(d["controller"]) == {"pitch", "heave", "mimo"}
+    m = d["controller"]["pitch"]["margins"]["psi_cmd"]
+    assert m["phase_margin_deg"] > 30 and m["disk_margin"] > 0.3
+    html = (tmp_path / "report.html").read_text()
+    assert "LQR loop margins" in html and "closed-loop poles" in html
