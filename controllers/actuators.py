@@ -180,7 +180,7 @@ class ControlledPlant:
         plant = samara_system(self.params, n_nodes=self.n_nodes)
         return ct.interconnect(
             [plant, self.servo.nlsys(), self.drag.nlsys()],
-            inputs=["psi_cmd", "cd0_cmd", "w"], outputs=list(CL_STATES[:4]) + ["psi", "cd0"],
+            inputs=["psi_cmd", "cd0_cmd", "w"], outputs=list(CL_STATES) + ["lambda"],
             name=f"{self.params.name}_controlled_blocks")
 
 
