@@ -224,6 +224,35 @@ def _check_writable(path):
         raise CLIError(f"{path}: is a folder, not a file")
 
 
+def cmd_discover(args):
+    from samara_ctrl.discovery import Discovery
+    from samara_ctrl.flightdata import read_flight_csv
+    for path in (args.json, args.plot):
+        if path:
+            _check_writable(path)
+    flights = [read_flight_csv(p) for p in args.data]
+    d = Discovery(args.specimen, progress=not args.quiet).fit(flights)
+    r = d.report()
+    print(f"effect: {r['effect']} ({r['verdict']})")
+    for k, v in r["parameters"].items():
+        sd = v["stderr"]
+        print(f"  {k} = {v['estimate']:.6g}" + (f" +- {sd:.2g}" if sd is not None else ""))
+    print(f"  held-out gap (normalised RMS, all channels): {r['gap_before']['all']:.4g} -> "
+          f"{r['gap_after']['all']:.4g}; noise floor {r['noise_floor']['all']:.4g}")
+    loc = r["localisation"]
+    print(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
+          f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(r, fh, indent=1)
+        print(f"  wrote {args.json}")
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        d.plot().savefig(args.plot, dpi=100)
+        print(f"  wrote {args.plot}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="samara-ctrl",
@@ -280,6 +309,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--csv", metavar="OUT", help="write t, states and inputs (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a six-panel plot")
     sp.set_defaults(func=cmd_closed_loop)
+
+    sp = sub.add_parser("discover", help="find the effect the model misses in flight data")
+    sp.add_argument("--specimen", required=True, metavar="SPEC",
+                    help="specimen .toml (or catalogue name) with the nominal values")
+    sp.add_argument("data", nargs="+", metavar="DATA.csv", help="one CSV per flight")
+    sp.add_argument("--json", metavar="OUT", help="write the result as JSON")
+    sp.add_argument("--plot", metavar="OUT.png", help="before/after overlay on held-out data")
+    sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sp.set_defaults(func=cmd_discover)
     return parser
 
 

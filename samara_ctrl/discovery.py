@@ -1,0 +1,560 @@
+"""Model-discrepancy workflow: find where the model and measured flights
+disagree, name the missing physical effect, add it, and show the gap shrink.
+
+Status: core of issue #5 (transient flights).  ``Discovery(spec).fit(flights)``
+
+1. **calibrates the baseline**: fits the paper's two tunables ``f`` and
+   ``C_D0`` (and every unmeasured initial state, as a nuisance per flight);
+2. **localises** the baseline's residual by channel, by phase (first
+   transient, settling, steady state) and by equation of motion (pitch,
+   yaw, heave), each as an RMS ratio to the channel's noise estimate;
+3. **tests the named candidates** (:data:`CANDIDATES`), each an option of the
+   one model fitted together with ``f`` and ``C_D0``;
+4. **selects** with held-out data (the last flight, or the last 40 % of a
+   single flight) *and* an information criterion (BIC), and reports
+   ``none`` unless a candidate wins on both by the stated margins;
+5. returns the **augmented plant** parameters with the effect's estimate,
+   its standard error and its correlation with ``f`` and ``C_D0``;
+6. reports the **gap** (normalised RMS per channel, held-out) before and
+   after.
+
+Fits use the compiled model in CVODES with forward sensitivities built from
+the model's own AD Jacobians (``dS/dt = f_x S + f_p``), not finite
+differences.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import least_squares
+
+from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
+
+__all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE"]
+
+#: Candidate effects and the model parameter (or input) each one adds.
+CANDIDATES = {"none": None, "lev_lift": "k_lev", "roll_offset": "psi0", "seed_drag": "cds",
+              "added_mass": "m_a", "updraft": "w"}
+#: The selection rule, stated: a candidate must improve BOTH criteria.
+SELECTION_RULE = {"delta_bic_max": -10.0, "holdout_improvement_min": 0.25,
+                  "indistinguishable_within": 0.10}
+_UP_NAMES = tuple(INPUTS) + tuple(PARAM_NAMES)
+_PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state", 1.0, np.inf))
+_EQUATIONS = {"pitch": ("theta", "theta_dot"), "yaw": ("phi_dot", "phi"), "heave": ("v0", "z")}
+
+
+def noise_estimate(y: np.ndarray) -> float:
+    """Robust white-noise RMS of a sampled channel from its second differences.
+
+    ``1.4826 MAD(y[k+1] - 2 y[k] + y[k-1]) / sqrt(6)``: smooth signal
+    content cancels in the second difference, white noise of RMS s gives a
+    difference of RMS s sqrt(6).
+    """
+    d2 = np.diff(np.asarray(y, dtype=float), 2)
+    mad = np.median(np.abs(d2 - np.median(d2)))
+    return float(1.4826 * mad / math.sqrt(6.0))
+
+
+@functools.lru_cache(maxsize=64)
+def _sens_integrator(grid: tuple, fit: tuple, nuisance: tuple, with_position: bool,
+                     n_nodes: int) -> ca.Function:
+    """CVODES of the model with forward sensitivities to the fitted entries
+    ``fit`` of ``[u; p]`` and to the initial states ``nuisance``."""
+    model = get_model(n_nodes, with_position)
+    nx = model.nx
+    x = ca.SX.sym("x", nx)
+    up = ca.SX.sym("up", len(_UP_NAMES))
+    th = ca.SX.sym("th", len(fit))
+    entries = [up[i] for i in range(len(_UP_NAMES))]
+    for k, name in enumerate(fit):
+        entries[_UP_NAMES.index(name)] = th[k]
+    upf = ca.vertcat(*entries)
+    f = model.f(x, upf[:len(INPUTS)], upf[len(INPUTS):])
+    ncol = len(fit) + len(nuisance)
+    S = ca.SX.sym("S", nx, ncol)
+    fp = ca.jacobian(f, th) if fit else ca.SX(nx, 0)
+    dS = ca.jacobian(f, x) @ S + ca.horzcat(fp, ca.SX(nx, len(nuisance)))
+    z = ca.vertcat(x, ca.vec(S))
+    return ca.integrator("samara_sens", "cvodes",
+                         {"x": z, "p": ca.vertcat(th, up), "ode": ca.vertcat(f, ca.vec(dS))},
+                         grid[0], list(grid[1:]),
+                         {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 100000})
+
+
+@dataclass
+class _FlightData:
+    flight: object
+    t: np.ndarray
+    channels: dict           # name -> measured values
+    sigma: dict              # name -> noise RMS estimate
+    scale: dict              # name -> channel scale (std) for the normalised gap
+    x0: np.ndarray           # initial state (measured or default)
+    nuisance: tuple          # indices of unmeasured initial states
+    psi: float
+    with_position: bool
+    mask: np.ndarray = None  # samples used (time split)
+
+
+@dataclass
+class FitResult:
+    """One fitted model (baseline or a candidate)."""
+
+    name: str
+    parameters: dict
+    stderr: dict
+    correlation: dict
+    chi2: float
+    n: int
+    k: int
+    bic: float
+    success: bool
+    message: str
+    nuisance: list = field(default_factory=list)
+
+    def to_dict(self):
+        return {"name": self.name, "parameters": self.parameters, "stderr": self.stderr,
+                "correlation": self.correlation, "chi2": self.chi2, "n": self.n, "k": self.k,
+                "bic": self.bic, "success": self.success, "message": self.message}
+
+
+class Discovery:
+    """Find the physical effect the model misses (scikit-learn style).
+
+    Parameters
+    ----------
+    spec : str, Path or SamaraParams
+        Nominal specimen (its ``f`` and ``cd0`` are recalibrated).
+    candidates : sequence of str, optional
+        Effects to test (default all of :data:`CANDIDATES`).
+    progress : bool
+        Print progress to stderr.
+
+    Attributes (after :meth:`fit`)
+    ------------------------------
+    effect_ : str
+        Selected effect, or ``"none"``.
+    baseline_ : FitResult
+    candidates_ : dict of FitResult (fit on the training data)
+    scores_ : dict
+        Per candidate: ``bic``, ``delta_bic``, ``holdout_chi2``,
+        ``holdout_improvement`` and the held-out ``gap``.
+    localisation_ : dict
+    gap_before_, gap_after_ : dict
+        Held-out normalised RMS per channel (and ``all``).
+    params_ : SamaraParams
+        The augmented (or recalibrated baseline) plant parameters.
+    """
+
+    def __init__(self, spec, candidates=None, *, progress: bool = False,
+                 n_nodes: int = DEFAULT_NODES):
+        from samara_ctrl.plant.system import resolve_params
+        self.base = resolve_params(spec)
+        names = list(candidates) if candidates is not None else list(CANDIDATES)
+        unknown = [c for c in names if c not in CANDIDATES]
+        if unknown:
+            raise ValueError(f"unknown candidate(s) {unknown}; use {list(CANDIDATES)}")
+        if "none" not in names:
+            names.insert(0, "none")
+        self.candidate_names = names
+        self.progress = progress
+        self.n_nodes = n_nodes
+        b = self.base
+        self._scale = {"f": b.f, "cd0": b.cd0, "k_lev": 0.2, "psi0": 0.02, "cds": 1e-4,
+                       "m_a": 0.2 * b.mass, "w": 0.1}
+        self._bounds = {"f": (0.02 * b.f, 20 * b.f), "cd0": (1e-4, 10.0), "k_lev": (0.2, 4.0),
+                        "psi0": (-0.4, 0.4), "cds": (0.0, 0.01), "m_a": (0.0, 20 * b.mass),
+                        "w": (-3.0, 3.0)}
+        self._neutral = {"k_lev": 1.0, "psi0": 0.0, "cds": 0.0, "m_a": 0.0, "w": 0.0}
+
+    # ------------------------------------------------------------------
+    def _log(self, msg):
+        if self.progress:
+            print(f"[discover] {msg}", file=sys.stderr, flush=True)
+
+    def _prepare(self, flights):
+        from samara_ctrl.flightdata import CHANNELS
+        data = []
+        for fl in flights:
+            if fl.t is None:
+                raise ValueError(f"{fl.source}: steady data is not supported by Discovery.fit "
+                                 f"yet; give transient flights (a CSV with a 't' column)")
+            chans = {c: np.asarray(v, dtype=float) for c, v in fl.channels.items() if c in CHANNELS}
+            wp = any(c in chans for c in ("phi", "z"))
+            nx = 6 if wp else 4
+            x0 = np.zeros(nx)
+            x0[:4] = fl.x0
+            meas = [c in chans for c in CHANNELS[:nx]]
+            if wp:
+                x0[4] = chans["phi"][0] if "phi" in chans else 0.0
+                x0[5] = chans["z"][0] if "z" in chans else 0.0
+            # every initial state is estimated per flight (an offset from the measured
+            # value, or from the stated default where the channel is not measured):
+            # a noisy first sample would otherwise bias the whole transient
+            nuis = tuple(range(4))
+            sigma = {}
+            for c, y in chans.items():
+                s = noise_estimate(y)
+                sigma[c] = max(s, 1e-6 * (np.std(y) + 1e-12))
+            # channel scale for the normalised gap: its RMS (the generator's noise scale)
+            scale = {c: float(np.sqrt(np.mean(y ** 2))) or 1.0 for c, y in chans.items()}
+            psi = float(np.mean(fl.inputs["psi"])) if "psi" in fl.inputs else 0.0
+            data.append(_FlightData(fl, np.asarray(fl.t, dtype=float), chans, sigma, scale, x0,
+                                    nuis, psi, wp, np.ones(len(fl.t), bool)))
+        return data
+
+    def _simulate(self, fd, fit_names, values, nuis_values):
+        """States and sensitivities at the flight's samples."""
+        up = np.concatenate([[fd.psi, values.get("cd0", self.base.cd0), values.get("w", 0.0)],
+                             self.base.replace(**{k: v for k, v in values.items()
+                                                  if k in PARAM_NAMES}).vector()])
+        x0 = fd.x0.copy()
+        for i, v in zip(fd.nuisance, nuis_values):
+            x0[i] += v
+        F = _sens_integrator(tuple(fd.t), tuple(fit_names), fd.nuisance, fd.with_position,
+                             self.n_nodes)
+        nx = x0.size
+        ncol = len(fit_names) + len(fd.nuisance)
+        S0 = np.zeros((nx, ncol))
+        for j, i in enumerate(fd.nuisance):
+            S0[i, len(fit_names) + j] = 1.0
+        z0 = np.concatenate([x0, S0.ravel(order="F")])
+        th = [values[n] for n in fit_names]
+        try:
+            Z = np.asarray(F(x0=z0, p=np.concatenate([th, up]))["xf"])
+        except RuntimeError:
+            return None, None
+        Z = np.hstack([z0[:, None], Z])
+        X = Z[:nx]
+        S = Z[nx:].reshape(ncol, nx, -1).transpose(1, 0, 2)      # (nx, ncol, N)
+        return X, S
+
+    def _fit(self, name, data, masks=None):
+        """Least squares for one model over ``data`` (samples where ``mask``)."""
+        from samara_ctrl.flightdata import CHANNELS
+        extra = CANDIDATES[name]
+        names = ["f", "cd0"] + ([extra] if extra else [])
+        pnames = [n for n in names]                  # fitted entries of [u; p]
+        masks = masks or [fd.mask for fd in data]
+        ng = len(names)
+        nuis_sizes = [len(fd.nuisance) for fd in data]
+        start = [self.base.f, self.base.cd0] + ([self._neutral[extra]] if extra else [])
+        g_scale = np.array([self._scale[n] for n in names])
+        z0 = [np.asarray(start) / g_scale]
+        lb = [np.array([self._bounds[n][0] for n in names]) / g_scale]
+        ub = [np.array([self._bounds[n][1] for n in names]) / g_scale]
+        for fd in data:
+            for i in fd.nuisance:
+                z0.append([0.0])
+                lb.append([-np.inf])
+                ub.append([np.inf])
+        z0, lb, ub = np.concatenate(z0), np.concatenate(lb), np.concatenate(ub)
+        z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
+        nuis_scale = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
+        cache = {}
+
+        def unpack(z):
+            vals = dict(zip(names, z[:ng] * g_scale))
+            nu, off = [], ng
+            for fd, m in zip(data, nuis_sizes):
+                nu.append([z[off + j] * nuis_scale[fd.nuisance[j]] for j in range(m)])
+                off += m
+            return vals, nu
+
+        def evaluate(z):
+            key = z.tobytes()
+            if key in cache:
+                return cache[key]
+            vals, nu = unpack(z)
+            rs, js = [], []
+            off = ng
+            for fd, m, nv, mask in zip(data, nuis_sizes, nu, masks):
+                X, S = self._simulate(fd, pnames, vals, nv)
+                if X is None:
+                    n = sum(int(mask.sum()) for _ in fd.channels)
+                    r = np.full(n, 1e3)
+                    J = np.zeros((n, z.size))
+                    rs.append(r)
+                    js.append(J)
+                    off += m
+                    continue
+                for c, y in fd.channels.items():
+                    i = CHANNELS.index(c)
+                    r = (X[i] - y)[mask] / fd.sigma[c]
+                    J = np.zeros((r.size, z.size))
+                    J[:, :ng] = (S[i, :ng, :].T[mask] * g_scale) / fd.sigma[c]
+                    for j in range(m):
+                        J[:, off + j] = S[i, ng + j, :][mask] * nuis_scale[fd.nuisance[j]] / fd.sigma[c]
+                    rs.append(r)
+                    js.append(J)
+                off += m
+            out = (np.concatenate(rs), np.vstack(js))
+            cache.clear()
+            cache[key] = out
+            return out
+
+        sol = least_squares(lambda z: evaluate(z)[0], z0, jac=lambda z: evaluate(z)[1],
+                            bounds=(lb, ub), method="trf", x_scale="jac", max_nfev=60,
+                            xtol=1e-10, ftol=1e-10)
+        r, J = evaluate(sol.x)
+        chi2 = float(r @ r)
+        n = r.size
+        k = sol.x.size
+        vals, nu = unpack(sol.x)
+        # covariance of the global parameters (scaled by chi2/dof when > 1)
+        try:
+            cov = np.linalg.pinv(J.T @ J) * max(1.0, chi2 / max(n - k, 1))
+        except np.linalg.LinAlgError:
+            cov = np.full((k, k), np.nan)
+        sd = np.sqrt(np.maximum(np.diag(cov)[:ng], 0)) * g_scale
+        corr = {}
+        for a in range(ng):
+            for b in range(a + 1, ng):
+                den = math.sqrt(max(cov[a, a] * cov[b, b], 1e-300))
+                corr[f"{names[a]}~{names[b]}"] = float(cov[a, b] / den)
+        return FitResult(name, {kk: float(v) for kk, v in vals.items()},
+                         {nm: float(s) for nm, s in zip(names, sd)}, corr, chi2, n, k,
+                         chi2 + k * math.log(max(n, 1)), bool(sol.success), sol.message, nu)
+
+    def _residuals(self, fit, data, masks):
+        """Per-flight, per-channel residual arrays (model - data) of a fitted model."""
+        from samara_ctrl.flightdata import CHANNELS
+        extra = CANDIDATES[fit.name]
+        names = ["f", "cd0"] + ([extra] if extra else [])
+        out = []
+        for fd, nv, mask in zip(data, fit.nuisance, masks):
+            X, _ = self._simulate(fd, names, fit.parameters, nv)
+            out.append({c: (X[CHANNELS.index(c)] - y) for c, y in fd.channels.items()})
+        return out
+
+    def _refit_nuisance(self, fit, data):
+        """Fit only the held-out flights' unmeasured initial states, globals fixed."""
+        from samara_ctrl.flightdata import CHANNELS
+        extra = CANDIDATES[fit.name]
+        names = ["f", "cd0"] + ([extra] if extra else [])
+        nus = []
+        for fd in data:
+            if not fd.nuisance:
+                nus.append([])
+                continue
+            sc = np.array([{0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}[i] for i in fd.nuisance])
+
+            def res(z, fd=fd, sc=sc):
+                X, _ = self._simulate(fd, names, fit.parameters, list(z * sc))
+                if X is None:
+                    return np.full(sum(len(y) for y in fd.channels.values()), 1e3)
+                return np.concatenate([(X[CHANNELS.index(c)] - y) / fd.sigma[c]
+                                       for c, y in fd.channels.items()])
+
+            sol = least_squares(res, np.zeros(len(fd.nuisance)), method="lm", max_nfev=50)
+            nus.append(list(sol.x * sc))
+        return nus
+
+    @staticmethod
+    def _gap(residuals, data, masks):
+        """Normalised RMS gap per channel (and over all channels)."""
+        acc, den = {}, {}
+        for res, fd, mask in zip(residuals, data, masks):
+            for c, r in res.items():
+                acc.setdefault(c, []).append(r[mask] / fd.scale[c])
+        gap = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in acc.items()}
+        gap["all"] = float(np.sqrt(np.mean(np.concatenate([np.concatenate(v) for v in acc.values()]) ** 2)))
+        return gap
+
+    # ------------------------------------------------------------------
+    def fit(self, flights):
+        """Run the workflow on a list of :class:`~samara_ctrl.flightdata.Flight`.
+
+        Returns
+        -------
+        self
+        """
+        t0 = time.perf_counter()
+        self._pred = {}
+        flights = list(flights)
+        if not flights:
+            raise ValueError("no flights given")
+        data = self._prepare(flights)
+        if len(data) >= 2:
+            train, test = data[:-1], data[-1:]
+            train_masks = [fd.mask for fd in train]
+            test_masks = [fd.mask for fd in test]
+            self.holdout_ = f"flight {test[0].flight.source!r} held out"
+        else:
+            fd = data[0]
+            cut = fd.t[0] + 0.6 * (fd.t[-1] - fd.t[0])
+            train, test = data, data
+            train_masks = [fd.t <= cut]
+            test_masks = [fd.t > cut]
+            self.holdout_ = f"time split: last 40 % (t > {cut:.3g} s) held out"
+        self._log(f"{len(flights)} flight(s); {self.holdout_}")
+        fits, scores = {}, {}
+        for name in self.candidate_names:
+            tc = time.perf_counter()
+            fr = self._fit(name, train, train_masks)
+            fits[name] = fr
+            if len(data) >= 2:
+                nus = self._refit_nuisance(fr, test)
+                test_fit = FitResult(name, fr.parameters, {}, {}, 0, 0, 0, 0, True, "", nus)
+                res = self._residuals(test_fit, test, test_masks)
+            else:
+                res = self._residuals(fr, test, test_masks)
+            self._pred = getattr(self, "_pred", {})
+            self._pred[name] = (res, test, test_masks)
+            chi2_ho = float(sum(np.sum((r[m] / fd.sigma[c]) ** 2) for rr, fd, m in
+                                zip(res, test, test_masks) for c, r in rr.items()))
+            scores[name] = {"bic": fr.bic, "holdout_chi2": chi2_ho,
+                            "gap": self._gap(res, test, test_masks),
+                            "parameters": fr.parameters}
+            if all(getattr(fd.flight, "truth", None) for fd in test):
+                # model - clean signal = (model - data) + (data - truth)
+                tres = [{c: r + (fd.channels[c] - np.asarray(fd.flight.truth[c]))
+                         for c, r in rr.items()} for rr, fd in zip(res, test)]
+                scores[name]["truth_gap"] = self._gap(tres, test, test_masks)
+            self._log(f"  {name:12s} chi2 {fr.chi2:10.1f}  held-out chi2 {chi2_ho:10.1f}  "
+                      f"({time.perf_counter() - tc:.1f} s)")
+        b = scores["none"]
+        for name, s in scores.items():
+            s["delta_bic"] = s["bic"] - b["bic"]
+            s["holdout_improvement"] = 1.0 - s["holdout_chi2"] / b["holdout_chi2"]
+        rule = SELECTION_RULE
+        ok = [n for n in scores if n != "none" and scores[n]["delta_bic"] < rule["delta_bic_max"]
+              and scores[n]["holdout_improvement"] > rule["holdout_improvement_min"]]
+        ok.sort(key=lambda n: scores[n]["holdout_chi2"])
+        self.effect_ = ok[0] if ok else "none"
+        self.indistinguishable_ = []
+        if len(ok) >= 2:
+            best = scores[ok[0]]["holdout_chi2"]
+            self.indistinguishable_ = [n for n in ok[1:] if scores[n]["holdout_chi2"]
+                                       <= best * (1 + rule["indistinguishable_within"])]
+        weak = [n for n in scores if n != "none" and n not in ok
+                and (scores[n]["delta_bic"] < 0 or scores[n]["holdout_improvement"] > 0.02)]
+        self.verdict_ = self._verdict(ok, weak)
+        self.baseline_ = fits["none"]
+        self.candidates_ = fits
+        self.scores_ = scores
+        # final estimate on all data for the selected model
+        all_masks = [np.ones(len(fd.t), bool) for fd in data]
+        self.final_ = self._fit(self.effect_, data, all_masks) if len(data) >= 2 else fits[self.effect_]
+        self.gap_before_ = scores["none"]["gap"]
+        self.gap_after_ = scores[self.effect_]["gap"]
+        self.noise_floor_ = self._gap([{c: np.full(len(fd.t), fd.sigma[c]) for c in fd.channels}
+                                       for fd in test], test, test_masks)
+        # against the clean signal, when the flights carry it (generated data)
+        self.truth_gap_ = None
+        if all(getattr(fd.flight, "truth", None) for fd in test):
+            tg = {}
+            for name in ("none", self.effect_):
+                sc = scores[name]
+                tg[name] = sc.get("truth_gap")
+            self.truth_gap_ = {"before": tg["none"], "after": tg[self.effect_]}
+        self.localisation_ = self._localise(fits["none"], train, train_masks)
+        p = {k: v for k, v in self.final_.parameters.items() if k in PARAM_NAMES}
+        self.params_ = self.base.replace(**p, cd0=self.final_.parameters["cd0"])
+        self.updraft_ = self.final_.parameters.get("w", 0.0)
+        self.elapsed_ = time.perf_counter() - t0
+        self._data = data
+        self._log(f"selected: {self.effect_} ({self.verdict_}); {self.elapsed_:.1f} s")
+        return self
+
+    def _verdict(self, ok, weak):
+        if ok:
+            s = self.scores_ if hasattr(self, "scores_") else None
+            msg = f"{ok[0]} beats the baseline on held-out data and BIC"
+            if self.indistinguishable_:
+                msg += (f"; cannot be told apart from {', '.join(self.indistinguishable_)} on "
+                        f"this data (held-out chi2 within "
+                        f"{100 * SELECTION_RULE['indistinguishable_within']:.0f} %)")
+            del s
+            return msg
+        if weak:
+            return (f"no effect confirmed; {', '.join(weak)} improve(s) the fit a little but not "
+                    f"by the stated margins (too weak to confirm against the noise)")
+        return "no effect: no candidate improves on the recalibrated baseline"
+
+    def _localise(self, fit, data, masks):
+        res = self._residuals(fit, data, masks)
+        chan = {}
+        for rr, fd, m in zip(res, data, masks):
+            for c, r in rr.items():
+                chan.setdefault(c, []).append(r[m] / fd.sigma[c])
+        channels = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in chan.items()}
+        phases = {}
+        for label, a, b in _PHASES:
+            vals = []
+            for rr, fd, m in zip(res, data, masks):
+                tt = fd.t - fd.t[0]
+                sel = m & (tt >= a) & (tt < b)
+                for c, r in rr.items():
+                    vals.append(r[sel] / fd.sigma[c])
+            v = np.concatenate(vals) if vals else np.array([])
+            phases[label] = float(np.sqrt(np.mean(v ** 2))) if v.size else None
+        equations = {eq: max([channels[c] for c in cs if c in channels], default=None)
+                     for eq, cs in _EQUATIONS.items()}
+        worst = max((e for e in equations if equations[e] is not None), key=lambda e: equations[e])
+        return {"unit": "RMS of the baseline residual / noise RMS (1 = at the noise floor)",
+                "channels": channels, "phases": phases, "equations": equations,
+                "worst_channel": max(channels, key=channels.get),
+                "worst_phase": max((p for p in phases if phases[p] is not None), key=lambda p: phases[p]),
+                "worst_equation": worst}
+
+    # ------------------------------------------------------------------
+    def report(self) -> dict:
+        """JSON-ready summary (keys ``effect``, ``parameters``, ``gap_before``,
+        ``gap_after``, ``candidates``, ``localisation`` and more)."""
+        extra = CANDIDATES[self.effect_]
+        fr = self.final_
+        params = {k: {"estimate": v, "stderr": fr.stderr.get(k)} for k, v in fr.parameters.items()}
+        return {
+            "effect": self.effect_, "verdict": self.verdict_,
+            "indistinguishable_from": self.indistinguishable_,
+            "parameters": params, "effect_parameter": extra,
+            "correlation": fr.correlation,
+            "gap_before": self.gap_before_, "gap_after": self.gap_after_,
+            "gap_shrink": (self.gap_before_["all"] / self.gap_after_["all"]
+                           if self.gap_after_["all"] > 0 else None),
+            "noise_floor": self.noise_floor_,
+            "gap_vs_truth": self.truth_gap_,
+            "holdout": self.holdout_, "selection_rule": SELECTION_RULE,
+            "candidates": [{"name": n, "score": s["holdout_chi2"], "delta_bic": s["delta_bic"],
+                            "holdout_improvement": s["holdout_improvement"], "gap": s["gap"],
+                            "parameters": s["parameters"]} for n, s in self.scores_.items()],
+            "localisation": self.localisation_, "elapsed_s": self.elapsed_,
+        }
+
+    def plot(self, fig=None):
+        """Before/after overlay on the held-out data: measured, baseline, augmented."""
+        import matplotlib.pyplot as plt
+
+        res_b, test, masks = self._pred["none"]
+        res_a, _, _ = self._pred[self.effect_]
+        fd, rb, ra, m = test[0], res_b[0], res_a[0], masks[0]
+        chans = list(fd.channels)
+        if fig is None:
+            fig, axes = plt.subplots(len(chans), 1, figsize=(9, 2.3 * len(chans)), sharex=True)
+        axes = np.atleast_1d(np.asarray(fig.axes))
+        units = {"theta": "rad", "theta_dot": "rad/s", "phi_dot": "rad/s", "v0": "m/s",
+                 "phi": "rad", "z": "m"}
+        for ax, c in zip(axes, chans):
+            y = fd.channels[c]
+            ax.plot(fd.t, y, ".", ms=2, color="0.5", label="measured")
+            ax.plot(fd.t, y + rb[c], "--", color="tab:red", label="baseline (f, C_D0 refit)")
+            if self.effect_ != "none":
+                ax.plot(fd.t, y + ra[c], "-", color="tab:blue", label=f"with {self.effect_}")
+            if not np.all(m):
+                ax.axvspan(fd.t[m][0], fd.t[m][-1], color="y", alpha=0.1, label="held out")
+            ax.set_ylabel(f"{c} ({units[c]})")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("time t (s)")
+        gb, ga = self.gap_before_["all"], self.gap_after_["all"]
+        fig.suptitle(f"{self.base.name}: held-out data ({self.holdout_}); effect: {self.effect_}; "
+                     f"gap {gb:.4f} -> {ga:.4f}")
+        fig.tight_layout()
+        return fig
