@@ -1,0 +1,114 @@
+"""Discrepancy workflow on data with a hidden effect (issue #5, core)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from samara_ctrl.cli import main
+from samara_ctrl.discovery import CANDIDATES, Discovery
+from samara_ctrl.flightdata import DEFAULT_EFFECT_SIZE, effect_parameters, generate_flight
+from samara_ctrl.plant import linearize, trim
+
+X0S = [None, [math.radians(30), 0.0, 2 * 2 * math.pi, -0.2],
+       [math.radians(10), 0.5, 8 * 2 * math.pi, -1.0]]
+
+
+def flights(effect, seed=0, noise=0.01, drop=(), size=None, spec="norberg"):
+    return [generate_flight(spec, effect, size, seed=seed + j, x0=X0S[j], noise=noise, drop=drop)
+            for j in range(3)]
+
+
+_CACHE = {}
+
+
+def discover(effect, **kw):
+    key = (effect, tuple(sorted(kw.items())))
+    if key not in _CACHE:
+        _CACHE[key] = Discovery("norberg").fit(flights(effect, **kw))
+    return _CACHE[key]
+
+
+@pytest.mark.parametrize("effect", list(CANDIDATES))
+def test_names_the_hidden_effect_and_shrinks_the_gap(effect):
+    d = discover(effect)
+    r = d.report()
+    assert r["effect"] == effect, r["verdict"]
+    g = r["gap_vs_truth"]
+    if effect != "none":
+        assert g["before"]["all"] / g["after"]["all"] >= 5.0      # issue: >= 5x at default size
+        assert r["gap_after"]["all"] < r["gap_before"]["all"]
+    for key in ("effect", "parameters", "gap_before", "gap_after", "candidates", "localisation"):
+        assert key in r
+    json.dumps(r)
+
+
+@pytest.mark.parametrize("effect", ["seed_drag", "roll_offset"])
+def test_without_theta_dot_and_other_seed(effect):
+    d = discover(effect, seed=7, drop=("theta_dot",))
+    assert d.effect_ == effect, d.verdict_
+
+
+@pytest.mark.parametrize("effect", ["lev_lift", "seed_drag", "updraft"])
+def test_estimate_and_uncertainty(effect):
+    d = discover(effect)
+    name = CANDIDATES[effect]
+    p = d.final_.parameters[name]
+    sd = d.final_.stderr[name]
+    truth = (DEFAULT_EFFECT_SIZE["updraft"] if effect == "updraft"
+             else effect_parameters("norberg", effect)[name])
+    assert sd > 0 and abs(p - truth) < 5 * sd + 0.02 * abs(truth)
+    assert set(d.final_.correlation) >= {"f~cd0", f"f~{name}", f"cd0~{name}"}
+    assert all(-1 <= v <= 1 for v in d.final_.correlation.values())
+
+
+def test_augmented_plant_trims_and_linearises():
+    d = discover("seed_drag")
+    assert d.params_.cds > 0
+    tr = trim(d.params_)
+    assert tr.residual < 1e-9
+    assert np.all(np.linalg.eigvals(linearize(tr).A).real < 0)
+
+
+def test_localisation_points_at_the_heave_equation_for_updraft():
+    loc = discover("updraft").localisation_
+    assert loc["worst_equation"] == "heave" and loc["channels"]["v0"] > 5
+    assert set(loc["phases"]) == {"first transient", "settling", "steady state"}
+
+
+def test_weak_effect_is_not_confirmed():
+    d = Discovery("norberg").fit(flights("seed_drag", seed=3, noise=0.05,
+                                         size=0.05 * DEFAULT_EFFECT_SIZE["seed_drag"]))
+    assert d.effect_ == "none"
+    assert "no effect" in d.verdict_
+
+
+def test_cli_discover(tmp_path, capsys):
+    paths = []
+    for j, fl in enumerate(flights("updraft")):
+        p = tmp_path / f"f{j}.csv"
+        fl.to_csv(p)
+        paths.append(str(p))
+    before = [open(p, "rb").read() for p in paths]
+    out = tmp_path / "d.json"
+    rc = main(["discover", "--specimen", "norberg", *paths, "--json", str(out), "--quiet",
+               "--plot", str(tmp_path / "d.png")])
+    assert rc == 0
+    r = json.loads(out.read_text())
+    assert r["effect"] == "updraft" and (tmp_path / "d.png").stat().st_size > 10_000
+    assert [open(p, "rb").read() for p in paths] == before
+    assert "effect: updraft" in capsys.readouterr().out
+
+
+def test_cli_discover_bad_csv_one_line(tmp_path, capsys):
+    p = tmp_path / "bad.csv"
+    p.write_text("t,thetta\n0,0.1\n")
+    rc = main(["discover", "--specimen", "norberg", str(p), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc != 0 and err.count("\n") == 1 and "bad.csv" in err and "thetta" in err
+
+
+def test_unknown_candidate():
+    with pytest.raises(ValueError, match=r"unknown candidate\(s\) \['wind'\]"):
+        Discovery("norberg", candidates=["wind"])
