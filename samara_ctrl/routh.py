@@ -26,14 +26,18 @@ The classical special cases are handled:
 
 Numerical model.  Coefficients are usually rounded (e.g. by
 :func:`numpy.poly`), so an entry that should vanish comes out tiny.  Every
-entry carries, besides its value, its derivative along a fixed perturbation
-of the coefficients of relative size 1 (normwise, after balancing the
-coefficients by a frequency scaling ``s -> sigma s``).  An entry counts as
-zero when ``|value| <= tol * |derivative|``: a relative perturbation of the
-coefficients of size ``tol`` could make it vanish.  Regular arrays are
-computed in floating point with a running error bound; whenever a decision
-is not certain in floating point, or an eps substitution is needed, the
-array is recomputed in exact rational arithmetic on the given coefficients.
+entry carries, besides its value, its derivatives along a few fixed
+perturbations of the coefficients, each coefficient perturbed in proportion
+to the size of the terms that add up to it (``|a_0| prod(s + |root|)``, the
+scale of its rounding error).  An entry counts as zero when ``|value| <= tol
+* |derivative|``: a perturbation of the coefficients of relative size ``tol``
+could make it vanish.  The default ``tol`` is a few units of roundoff.
+Regular arrays are computed in floating point with a running error bound;
+whenever a decision is not certain in floating point, or an eps
+substitution is needed, the array is recomputed in exact rational
+arithmetic on the given coefficients.  If a zero decision contradicts the
+numerically computed roots (a root clearly off the imaginary axis counted
+on it, or the like), the array is evaluated exactly with ``tol = 0``.
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ import numpy as np
 __all__ = ["RouthResult", "routh_array"]
 
 #: default tolerance of the zero tests (relative perturbation of the coefficients)
-DEFAULT_TOL = 1e-12
+DEFAULT_TOL = 1e-15
 #: default value of eps, relative to the largest |coefficient|
 DEFAULT_EPS = 1e-6
 
@@ -69,6 +73,7 @@ class _Ctx:
     tol: object           # float, or Fraction in exact mode
     nterms: int = 0       # series terms kept in exact mode
     strict: bool = True   # exact mode: a zero known only to finite order -> retry
+    approx: bool = False  # set when a non-zero value was taken as zero
 
 
 # ----------------------------------------------------------------------
@@ -78,10 +83,11 @@ class _Series:
     """``eps**val * sum_k c[k] eps**k``, known up to (excluding) ``eps**prec``.
 
     ``c[0] != 0`` unless the series is zero (``c == []``: the value is known
-    to vanish up to order ``prec``).  ``d[k]`` is the derivative of ``c[k]``
-    along the perturbation of the coefficients, ``e[k]`` a bound on the
-    rounding error of ``c[k]`` (floating-point mode; 0 in exact mode).
-    Exact constants have ``prec >= _EXACT``.
+    to vanish up to order ``prec``).  ``d[k]`` (a float array) holds the
+    derivatives of ``c[k]`` along a few fixed perturbations of the
+    coefficients, ``e[k]`` a bound on the rounding error of ``c[k]``
+    (floating-point mode; 0 in exact mode).  Exact constants have
+    ``prec >= _EXACT``.
     """
 
     __slots__ = ("val", "c", "d", "e", "prec")
@@ -91,8 +97,10 @@ class _Series:
         self.prec = min(prec, _INF)
 
     @classmethod
-    def const(cls, x, dx=0, ex=0) -> "_Series":
-        return cls(0, [x], [dx], [ex], _INF) if x != 0 else cls.zero()
+    def const(cls, x, dx=None, ex=0) -> "_Series":
+        if x == 0:
+            return cls.zero()
+        return cls(0, [x], [_ZD if dx is None else dx], [ex], _INF)
 
     @classmethod
     def zero(cls, prec: int = _INF) -> "_Series":
@@ -100,7 +108,7 @@ class _Series:
 
     @classmethod
     def eps(cls) -> "_Series":
-        return cls(1, [1], [0], [0], _INF)
+        return cls(1, [1], [_ZD], [0], _INF)
 
     @property
     def is_zero(self) -> bool:
@@ -126,14 +134,18 @@ class _Series:
             return math.inf if self.sign > 0 else -math.inf
 
     def get(self, k: int):
-        """(value, derivative, error) of the coefficient of ``eps**k``."""
+        """(value, derivatives, error) of the coefficient of ``eps**k``."""
         i = k - self.val
         if 0 <= i < len(self.c):
             return self.c[i], self.d[i], self.e[i]
-        return 0, 0, 0
+        return 0, _ZD, 0
 
     def __repr__(self) -> str:  # pragma: no cover - debugging aid
         return f"_Series(val={self.val}, c={self.c}, prec={self.prec})"
+
+
+_NDIR = 3                 # number of perturbation directions
+_ZD = np.zeros(_NDIR)     # zero derivative
 
 
 def _conv(x: list, y: list, n: int) -> list:
@@ -145,8 +157,21 @@ def _conv(x: list, y: list, n: int) -> list:
     return out
 
 
-def _pad(x: list, n: int) -> list:
-    return (list(x) + [0] * n)[:n]
+def _dconv(xc: list, xd: list, yc: list, yd: list, n: int) -> list:
+    """Derivatives of the first ``n`` coefficients of the product (floats)."""
+    fx = [_to_float(v) for v in xc]
+    fy = [_to_float(v) for v in yc]
+    out = []
+    for k in range(n):
+        acc = _ZD
+        for i in range(max(0, k - len(yc) + 1), min(k, len(xc) - 1) + 1):
+            acc = acc + xd[i] * fy[k - i] + fx[i] * yd[k - i]
+        out.append(acc)
+    return out
+
+
+def _pad(x: list, n: int, fill=0) -> list:
+    return (list(x) + [fill] * n)[:n]
 
 
 def _to_float(v) -> float:
@@ -155,6 +180,11 @@ def _to_float(v) -> float:
         return float(v) + 0.0
     except OverflowError:
         return math.inf if v > 0 else -math.inf
+
+
+def _size(dv) -> float:
+    """Size of a derivative array (largest component)."""
+    return float(np.max(np.abs(dv)))
 
 
 def _trim(val: int, c: list, d: list, e: list, prec: int) -> _Series:
@@ -178,16 +208,16 @@ def _mul(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
     val = x.val + y.val
     prec = min(x.prec + y.val, y.prec + x.val, _INF)
     n = max(min(prec - val, len(x.c) + len(y.c) - 1), 0)
-    c = _conv(x.c, y.c, n)
-    d = [p + q for p, q in zip(_pad(_conv(x.d, y.c, n), n), _pad(_conv(x.c, y.d, n), n))]
+    c = _pad(_conv(x.c, y.c, n), n)
+    d = _dconv(x.c, x.d, y.c, y.d, n)
     if ctx.exact:
-        e = [0] * len(c)
+        e = [0] * n
     else:
         ax, ay = [abs(v) for v in x.c], [abs(v) for v in y.c]
         e = [p + q + _U * r for p, q, r in zip(_pad(_conv(ax, y.e, n), n),
                                                _pad(_conv(x.e, ay, n), n),
                                                _pad(_conv(ax, ay, n), n))]
-    return _trim(val, _pad(c, n), d, e, prec)
+    return _trim(val, c, d, e, prec)
 
 
 def _sub(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
@@ -204,15 +234,19 @@ def _sub(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
         xc, xd, xe = x.get(k)
         yc, yd, ye = y.get(k)
         r, dr = xc - yc, xd - yd
+        size = tol * _size(dr)
         if ctx.exact:
             er = 0
-            if r != 0 and abs(r) <= tol * abs(dr):
-                r = dr = 0
+            if r != 0 and abs(r) <= size:
+                r, dr = 0, _ZD
+                ctx.approx = True
         else:
             er = xe + ye + _U * abs(r)
-            if abs(r) + er <= tol * abs(dr):
-                r = dr = er = 0            # certainly negligible
-            elif abs(r) - er <= tol * abs(dr):
+            if abs(r) + er <= size:
+                if r != 0 or er != 0:
+                    ctx.approx = True
+                r, dr, er = 0, _ZD, 0      # certainly negligible
+            elif abs(r) - er <= size:
                 raise _NeedExact           # floating point cannot tell
         c.append(r)
         d.append(dr)
@@ -228,8 +262,9 @@ def _div(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
     val = x.val - y.val
     if len(y.c) == 1 and y.prec >= _EXACT:  # divisor c * eps**v
         y0, dy0, ey0 = y.c[0], y.d[0], y.e[0]
+        fy0 = _to_float(y0)
         q = [ci / y0 for ci in x.c]
-        dq = [(di - qi * dy0) / y0 for di, qi in zip(x.d, q)]
+        dq = [(di - _to_float(qi) * dy0) / fy0 for di, qi in zip(x.d, q)]
         if ctx.exact:
             eq = [0] * len(q)
         else:
@@ -243,8 +278,16 @@ def _div(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
     for k in range(1, n):
         inv.append(-sum(yc[j] * inv[k - j] for j in range(1, k + 1)) / yc[0])
     q = _pad(_conv(_pad(x.c, n), inv, n), n)
-    t = [p - r for p, r in zip(_pad(x.d, n), _pad(_conv(q, _pad(y.d, n), n), n))]
-    dq = _pad(_conv(t, inv, n), n)
+    # q' = (x' - q y') / y, to first order, in floats
+    qy = _dconv(q, [_ZD] * n, _pad(y.c, n), _pad(y.d, n, _ZD), n)
+    t = [a - b for a, b in zip(_pad(x.d, n, _ZD), qy)]
+    finv = [_to_float(v) for v in inv]
+    dq = []
+    for k in range(n):
+        acc = _ZD
+        for i in range(k + 1):
+            acc = acc + t[i] * finv[k - i]
+        dq.append(acc)
     return _trim(val, q, dq, [0] * n, val + n)
 
 
@@ -287,7 +330,8 @@ class RouthResult:
     ----------
     coeffs : list of float
         The polynomial analysed, highest power first, with a positive leading
-        coefficient (a negative one is normalised, see `notes`).
+        coefficient (a negative one is normalised) and negligible coefficients
+        set to zero (see `notes`).
     table : list of list of float
         The rows of the array, for the powers ``s^n, s^(n-1), ..., s^0`` (row
         ``i`` is labelled ``s^(n-i)`` and has ``(n - i) // 2 + 1`` entries).
@@ -472,12 +516,13 @@ def routh_array(coeffs, *, eps: float | None = None, tol: float | None = None) -
         limits ``eps -> 0+``.
     tol : float, optional
         Tolerance of the zero tests, as a relative perturbation of the
-        coefficients (default ``1e-10``).  An entry is zero when a
-        perturbation of the (balanced) coefficients of relative size `tol`
-        could make it vanish, so rounded data (e.g. ``numpy.poly`` of
-        imaginary roots) keeps its exact structure.  Roots within about
-        `tol` (relatively) of the imaginary axis may be reported on it.
-        ``tol=0`` makes every test exact.
+        coefficients (default ``1e-15``, a few units of roundoff).  An entry
+        is zero when a perturbation of the coefficients of relative size
+        `tol` (each scaled like its rounding error) could make it vanish, so
+        rounded data (e.g. ``numpy.poly`` of imaginary-axis roots) keeps its
+        exact structure.  Raise it for coefficients known less accurately;
+        ``tol=0`` makes every test exact (the array of the coefficients
+        exactly as given).
 
     Returns
     -------
@@ -511,8 +556,10 @@ def routh_array(coeffs, *, eps: float | None = None, tol: float | None = None) -
       imaginary-axis roots (unstable, not marginal).
     * Zero constant coefficient: a root at ``s = 0``, found as a row of zeros
       at ``s^0``; such a polynomial is at best marginally stable.
-    * Coefficients that are negligible (below `tol` relative to the others
-      after balancing) are treated as zero, with a note.
+    * Coefficients that are negligible (below `tol` times the size of the
+      terms that make them up) are treated as zero, with a note.
+    * Zero decisions that contradict the numerically computed roots are
+      dropped: the array is then evaluated exactly (``tol = 0``), with a note.
 
     Examples
     --------
@@ -565,68 +612,23 @@ def routh_array(coeffs, *, eps: float | None = None, tol: float | None = None) -
             raise ValueError(f"eps must be a positive finite number, got {eps!r}")
         eps_val = float(eps)
 
-    exps, flushed = _balance(a, tol)
-    if flushed:
-        notes.append("negligible coefficient(s) treated as zero (below tol after balancing "
-                     "the coefficients by a frequency scaling s -> sigma s): "
-                     + ", ".join(f"s^{n - k} ({_fmt(float(a[k]))})" for k in flushed))
-        a = a.copy()
-        a[flushed] = 0.0
+    res = _run(a, tol, eps_val)
+    if res["approx"]:
+        # the tolerance made decisions: check them against the numerically
+        # computed roots, and fall back to exact arithmetic if they contradict
+        # roots that are clearly off the imaginary axis
+        bounds = _root_bounds(a)
+        if bounds is not None and not _consistent(res, bounds):
+            exact = _run(a, 0.0, eps_val)
+            if _consistent(exact, bounds):
+                exact["notes"].append(
+                    f"the zero tests at tol = {tol:.3g} contradicted the computed roots "
+                    "(clearly off the imaginary axis): the array was evaluated exactly "
+                    "(tol = 0) instead")
+                res = exact
+    notes += res["notes"]
 
-    k_origin = 0
-    while a[n - k_origin] == 0:
-        k_origin += 1
-    if k_origin:
-        notes.append("zero constant coefficient: s = 0 is a root"
-                     + (f" of multiplicity {k_origin}" if k_origin > 1 else "")
-                     + " -> not asymptotically stable")
-
-    # perturbation direction: random signs and sizes, of the balanced magnitude
-    rng = np.random.default_rng(_SEED)
-    dirs = rng.uniform(0.5, 1.5, n + 1) * rng.choice([-1.0, 1.0], n + 1)
-    try:
-        fa = [(float(x), math.ldexp(float(r), k)) for x, r, k in zip(a, dirs, exps)]
-        built = _build(fa, _Ctx(False, tol), eps_val)
-        if not _healthy(built["rows"]):
-            raise _NeedExact
-    except (_NeedExact, OverflowError):
-        # eps substitutions, undecidable zero tests or an extreme dynamic
-        # range: exact rational arithmetic on the given floats
-        ea = [(Fraction(float(x)), Fraction(float(r)) * Fraction(2) ** k)
-              for x, r, k in zip(a, dirs, exps)]
-        ftol = Fraction(tol)
-        try:
-            built = _build(ea, _Ctx(True, ftol, n + 4), eps_val)
-        except _NeedExact:
-            # an entry vanished to every order kept: try twice as many orders,
-            # and take what still vanishes as zero
-            built = _build(ea, _Ctx(True, ftol, 2 * n + 8, strict=False), eps_val)
-    rows, table, flags = built["rows"], built["table"], built["flags"]
-    special = built["special"]
-    zero_rows, pivot_zero, aux_row = built["zero_rows"], built["pivot_zero"], built["aux_row"]
-
-    signs = [r[0].sign for r in rows]
-    changes = sum(1 for s, t in zip(signs, signs[1:]) if s * t < 0)
-    first = [r[0] for r in table]
-    # limit signs should agree with the displayed values, else eps is too large
-    if any(s != (1 if v > 0 else -1 if v < 0 else 0) for s, v in zip(signs, first)):
-        notes.append(f"eps = {eps_val:.3g} is too large for the displayed table to show the "
-                     "limit signs; the signs used are the exact limits eps -> 0+")
-
-    n_rhp = changes
-    aux_coeffs = None
-    n_imag = 0
-    repeated = False
-    if aux_row is not None:
-        m = n - aux_row
-        aux_coeffs = _aux_coeffs(rows[aux_row], m, eps_val)
-        sub = signs[aux_row:]
-        n_rhp_aux = sum(1 for s, t in zip(sub, sub[1:]) if s * t < 0)
-        n_imag = m - 2 * n_rhp_aux
-        repeated = len(zero_rows) > 1
-        if n_imag > 0 and repeated and n_rhp_aux == 0:
-            notes.append("a second row of zeros below the first: the auxiliary polynomial "
-                         "has repeated roots, i.e. repeated imaginary-axis roots")
+    n_rhp, n_imag, repeated = res["n_rhp"], res["n_imag"], res["repeated"]
     n_lhp = n - n_rhp - n_imag
     stable = n_rhp == 0 and n_imag == 0
     marginal = n_rhp == 0 and n_imag > 0 and not repeated
@@ -645,37 +647,142 @@ def routh_array(coeffs, *, eps: float | None = None, tol: float | None = None) -
         verdict = (f"unstable: no right-half-plane roots but {n_imag} roots on the "
                    "imaginary axis, some repeated")
 
-    margin_col = [0.0 if pz else v for v, pz in zip(first, pivot_zero)]
-    margin = min(max(min(margin_col) / scale, -_FMAX), _FMAX)
-
     return RouthResult(
-        coeffs=[float(c) for c in a],
-        table=table,
-        first_column=first,
-        signs=signs,
-        sign_changes=changes,
+        coeffs=res["coeffs"],
+        table=res["table"],
+        first_column=[r[0] for r in res["table"]],
+        signs=res["signs"],
+        sign_changes=n_rhp,
         n_rhp=n_rhp,
         n_imag_axis=n_imag,
         n_lhp=n_lhp,
         stable=stable,
         marginal=marginal,
         verdict=verdict,
-        special_cases=special,
+        special_cases=res["special"],
         notes=notes,
-        aux_polynomial=aux_coeffs,
-        min_first_column_margin=float(margin),
+        aux_polynomial=res["aux"],
+        min_first_column_margin=res["margin"],
         eps=eps_val,
-        row_flags=flags,
+        row_flags=res["flags"],
     )
 
 
-def _build(a: list, ctx: _Ctx, eps_val: float) -> dict:
+def _run(a: np.ndarray, tol: float, eps_val: float) -> dict:
+    """One evaluation of the array at tolerance ``tol`` (see :func:`routh_array`)."""
+    n = len(a) - 1
+    notes: list = []
+    # work on p / 2**E (exact), so that entries and derivatives stay near 1
+    big = max(range(n + 1), key=lambda k: abs(a[k]))
+    E = math.frexp(a[big])[1]
+    a_s = np.array([math.ldexp(float(x), -E) for x in a])
+    eps_s = math.ldexp(eps_val, -E)
+    sizes = _term_sizes(a_s)
+    flushed = [k for k in range(1, n + 1) if a_s[k] != 0 and abs(a_s[k]) <= tol * sizes[k]]
+    if flushed:
+        notes.append("negligible coefficient(s) treated as zero (below tol times the size "
+                     "of the terms that make them up): "
+                     + ", ".join(f"s^{n - k} ({_fmt(float(a[k]))})" for k in flushed))
+        a = a.copy()
+        a[flushed] = 0.0
+        a_s[flushed] = 0.0
+
+    k_origin = 0
+    while a[n - k_origin] == 0:
+        k_origin += 1
+    if k_origin:
+        notes.append("zero constant coefficient: s = 0 is a root"
+                     + (f" of multiplicity {k_origin}" if k_origin > 1 else "")
+                     + " -> not asymptotically stable")
+
+    # perturbation directions: random signs and sizes, scaled like the
+    # rounding errors of each coefficient
+    rng = np.random.default_rng(_SEED)
+    dirs = rng.uniform(0.5, 1.5, (n + 1, _NDIR)) * rng.choice([-1.0, 1.0], (n + 1, _NDIR))
+    dirs = [row * sz for row, sz in zip(dirs, sizes)]
+    a_s = [float(x) for x in a_s]
+    ctx = _Ctx(False, tol)
+    try:
+        built = _build(list(zip(a_s, dirs)), ctx, eps_s, E)
+        if not _healthy(built["rows"]):
+            raise _NeedExact
+    except _NeedExact:
+        # eps substitutions, undecidable zero tests or an extreme dynamic
+        # range: exact rational arithmetic on the given floats
+        ea = [(Fraction(x), dv) for x, dv in zip(a_s, dirs)]
+        ftol = Fraction(tol)
+        try:
+            ctx = _Ctx(True, ftol, n + 4)
+            built = _build(ea, ctx, eps_s, E)
+        except _NeedExact:
+            # an entry vanished to every order kept: try twice as many orders,
+            # and take what still vanishes as zero
+            ctx = _Ctx(True, ftol, 2 * n + 8, strict=False)
+            built = _build(ea, ctx, eps_s, E)
+    rows, table = built["rows"], built["table"]
+    zero_rows, pivot_zero, aux_row = built["zero_rows"], built["pivot_zero"], built["aux_row"]
+
+    signs = [r[0].sign for r in rows]
+    changes = sum(1 for s, t in zip(signs, signs[1:]) if s * t < 0)
+    # limit signs should agree with the displayed values, else eps is too large
+    if any(s != (1 if r[0] > 0 else -1 if r[0] < 0 else 0) for s, r in zip(signs, table)):
+        notes.append(f"eps = {eps_val:.3g} is too large for the displayed table to show the "
+                     "limit signs; the signs used are the exact limits eps -> 0+")
+
+    aux_coeffs = None
+    n_imag = 0
+    repeated = False
+    if aux_row is not None:
+        m = n - aux_row
+        aux_coeffs = [_ldexp(v, E) for v in _aux_coeffs(rows[aux_row], m, eps_s)]
+        sub = signs[aux_row:]
+        n_rhp_aux = sum(1 for s, t in zip(sub, sub[1:]) if s * t < 0)
+        n_imag = m - 2 * n_rhp_aux
+        repeated = len(zero_rows) > 1
+        if n_imag > 0 and repeated and n_rhp_aux == 0:
+            notes.append("a second row of zeros below the first: the auxiliary polynomial "
+                         "has repeated roots, i.e. repeated imaginary-axis roots")
+
+    margin_col = [0.0 if pz else r[0].at(eps_s) for r, pz in zip(rows, pivot_zero)]
+    margin = min(max(min(margin_col) / max(abs(v) for v in a_s), -_FMAX), _FMAX)
+    return {"coeffs": [float(c) for c in a], "table": table, "signs": signs,
+            "n_rhp": changes, "n_imag": n_imag, "repeated": repeated, "aux": aux_coeffs,
+            "special": built["special"], "flags": built["flags"], "notes": notes,
+            "margin": float(margin), "approx": bool(flushed) or ctx.approx}
+
+
+def _root_bounds(a: np.ndarray):
+    """``(clear_rhp, clear_lhp)``: numbers of computed roots clearly off the axis.
+
+    A root counts as clearly in a half plane when ``|Re z| > 1e-6 |z|`` (well
+    above the accuracy of :func:`numpy.roots`, even for double roots).
+    ``None`` if the roots cannot be computed.
+    """
+    try:
+        with np.errstate(all="ignore"):
+            r = np.roots(a)
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - defensive
+        return None
+    if len(r) != len(a) - 1 or not np.all(np.isfinite(r)):
+        return None
+    clear = np.abs(r.real) > 1e-6 * np.abs(r)
+    return int(np.sum(clear & (r.real > 0))), int(np.sum(clear & (r.real < 0)))
+
+
+def _consistent(res: dict, bounds: tuple) -> bool:
+    n = len(res["coeffs"]) - 1
+    rhp, lhp = bounds
+    return res["n_rhp"] >= rhp and n - res["n_rhp"] - res["n_imag"] >= lhp
+
+
+def _build(a: list, ctx: _Ctx, eps_val: float, E: int = 0) -> dict:
     """The Routh array of ``a`` (pairs value, derivative) as eps series, with bookkeeping.
 
     In floating-point mode (``not ctx.exact``) an eps substitution raises
     :class:`_NeedExact`.  In exact mode series keep ``ctx.nterms`` terms, and
     :class:`_NeedExact` means that was not enough (unless not ``ctx.strict``:
-    then an entry that vanishes to every order kept is zero).
+    then an entry that vanishes to every order kept is zero).  The
+    coefficients are ``p / 2**E``: shown numbers are multiplied back.
     """
     n = len(a) - 1
     special: list = []
@@ -720,7 +827,8 @@ def _build(a: list, ctx: _Ctx, eps_val: float) -> dict:
                     "vanishes in the limit eps -> 0+ (a row of zeros)")
             special.append(
                 f"row s^{power} {what}: replaced by the derivative of the auxiliary "
-                f"polynomial {_poly_str(_aux_coeffs(above, m, eps_val))} from row s^{m}")
+                f"polynomial {_poly_str([_ldexp(v, E) for v in _aux_coeffs(above, m, eps_val)])}"
+                f" from row s^{m}")
         elif row[0].is_zero:
             if not ctx.exact:
                 raise _NeedExact
@@ -731,7 +839,7 @@ def _build(a: list, ctx: _Ctx, eps_val: float) -> dict:
                            "non-zero) replaced by eps, signs taken as eps -> 0+")
 
     def shown(r: list) -> list:
-        return [e.at(eps_val) for e in r]
+        return [_ldexp(e.at(eps_val), E) for e in r]
 
     fix(1)
     table = [shown(rows[0]), shown(rows[1])]
@@ -754,35 +862,45 @@ def _build(a: list, ctx: _Ctx, eps_val: float) -> dict:
             "zero_rows": zero_rows, "pivot_zero": pivot_zero, "aux_row": aux_row}
 
 
-def _balance(a: np.ndarray, tol: float) -> tuple:
-    """Balanced magnitudes (as powers of two) and negligible coefficients.
+def _term_sizes(a: np.ndarray) -> np.ndarray:
+    """Size of the terms that add up to each coefficient.
 
-    The frequency scaling ``s -> sigma s`` (``a_k -> a_k sigma**(-k)``) makes
-    the leading and the last non-zero coefficient equal in magnitude.  Returns
-    ``(exps, flushed)``: ``2**exps[k]`` is the size of a relative perturbation
-    of the balanced coefficient vector, mapped back to ``a_k``; ``flushed``
-    lists the coefficients below ``tol`` times that (never the leading one).
-    Computed with logarithms, so that nothing overflows.
+    ``a_k = +-a_0 e_k(roots)``; the sizes are the coefficients of
+    ``|a_0| prod(s + |root|)`` (never below ``|a_k|``), i.e. the scale of the
+    rounding errors of a coefficient vector computed from roots or from a
+    matrix (``numpy.poly``).  Falls back to a frequency-balanced norm if the
+    roots cannot be computed.
     """
     n = len(a) - 1
-    nz = [k for k in range(n + 1) if a[k] != 0]
-    m = nz[-1]
-    log_sigma = (math.log2(abs(a[m])) - math.log2(abs(a[0]))) / m if m > 0 else 0.0
-    top = max(math.log2(abs(a[k])) - k * log_sigma for k in nz)
-    exps = [int(round(top + k * log_sigma)) for k in range(n + 1)]
-    if tol <= 0:
-        return exps, []
-    cut = math.log2(tol)
-    flushed = [k for k in nz if k > 0
-               and math.log2(abs(a[k])) - k * log_sigma <= top + cut]
-    return exps, flushed
+    try:
+        with np.errstate(all="ignore"):
+            r = np.roots(a)
+            m = np.real(np.poly(-np.abs(r))) * abs(a[0]) if len(r) else np.array([abs(a[0])])
+        if len(m) != n + 1 or not np.all(np.isfinite(m)):
+            raise ValueError("roots failed")
+        return np.maximum(m, np.abs(a))
+    except (ValueError, np.linalg.LinAlgError):
+        # balance by s -> sigma s (first and last non-zero coefficient equal)
+        nz = [k for k in range(n + 1) if a[k] != 0]
+        mm = nz[-1]
+        ls = (math.log2(abs(a[mm])) - math.log2(abs(a[0]))) / mm if mm > 0 else 0.0
+        top = max(math.log2(abs(a[k])) - k * ls for k in nz)
+        return np.array([_ldexp(1.0, int(round(top + k * ls))) for k in range(n + 1)])
+
+
+def _ldexp(x: float, k: int) -> float:
+    """``x * 2**k``, overflowing to +-inf instead of raising."""
+    try:
+        return math.ldexp(x, k)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
 
 
 def _healthy(rows: list) -> bool:
     """Whether every float entry (and derivative) stays well inside the range of floats."""
     for r in rows:
         for e in r:
-            for v in list(e.c) + list(e.d):
+            for v in list(e.c) + [_size(dv) for dv in e.d]:
                 if v != 0 and not (1e-150 < abs(v) < 1e150):
                     return False
     return True

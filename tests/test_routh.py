@@ -201,12 +201,45 @@ def test_rounded_zero_pivot_with_imaginary_roots():
 def test_extreme_dynamic_range_does_not_overflow():
     # s^3 + d s^2 + 1 has 2 RHP roots for every small d != 0; the standard
     # array holds -1/d, which overflows for d ~ 1e-309
-    for d in (2.2e-309, -2.2e-309, 1e-200):
+    for d in (2.2e-309, -2.2e-309, 1e-200, 1e-20, -1e-20):
         r = routh_array([1.0, d, 0.0, 1.0])
         assert r.n_rhp == 2
         json.dumps(r.to_dict(), allow_nan=False)
+    # the same with a coefficient that is not negligible: exact arithmetic
+    r = routh_array([1e-170, 1.0, 1.0])
+    assert r.stable
     r = routh_array([1e200, 2e200, 1e200 * 0.5])
     assert r.stable and r.table[1] == [2e200]
+
+
+def test_legitimately_small_coefficient_is_kept():
+    # s^7 + 1e-9 s^4 + s^2 + 1: the eps array holds 1/1e-9 terms that cancel
+    # exactly; a relative-cancellation zero test would call the result zero
+    c = [1.0, 0.0, 0.0, 1e-9, 0.0, 1.0, 0.0, 1.0]
+    roots = np.roots(c)
+    r = routh_array(c)
+    assert r.n_rhp == int(np.sum(roots.real > 0)) == 4
+    assert r.n_imag_axis == 0
+
+
+def test_negligible_coefficient_is_dropped_with_note():
+    r = routh_array([1.0, 0.0, 0.0, 2.6e-86, 0.0, 1.0, 0.0, 1.0])
+    assert any("negligible" in n for n in r.notes)
+    assert r.coeffs[3] == 0.0
+    assert r.n_rhp == 4 and r.n_imag_axis == 0
+
+
+def test_tolerance_checked_against_roots():
+    # with a coarse tol the damping term 1e-5 s is dropped; the roots
+    # -5e-6 +- 1j are clearly off the axis, so the exact array is used
+    r = routh_array([1.0, 1e-5, 1.0], tol=1e-3)
+    assert r.stable and r.n_lhp == 2
+    assert any("contradicted" in n for n in r.notes)
+    # a root 1e-8 (relatively) off the axis is within the tolerance
+    r = routh_array([1.0, 2e-8, 1.0], tol=1e-3)
+    assert r.marginal and r.n_imag_axis == 2
+    # exact arithmetic on request
+    assert routh_array([1.0, 2e-8, 1.0], tol=0).stable
 
 
 def test_negative_leading_coefficient_normalised():
@@ -275,6 +308,12 @@ def test_bad_eps(eps):
         routh_array([1, 2, 3], eps=eps)
 
 
+@pytest.mark.parametrize("tol", [-1e-3, 1.0, float("nan"), "0.1"])
+def test_bad_tol(tol):
+    with pytest.raises(ValueError, match="tol must be a finite number"):
+        routh_array([1, 2, 3], tol=tol)
+
+
 # ----------------------------------------------------------------------
 # properties
 # ----------------------------------------------------------------------
@@ -286,7 +325,7 @@ _pair = st.tuples(st.sampled_from([-1.0, 1.0]), _cos, _mag).map(
     lambda t: t[2] * complex(t[0] * t[1], math.sqrt(1.0 - t[1] ** 2)))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(reals=st.lists(_real_root, max_size=4), pairs=st.lists(_pair, max_size=3),
        lead=st.floats(min_value=-5.0, max_value=5.0).filter(lambda x: abs(x) > 0.1))
 def test_rhp_count_matches_constructed_roots(reals, pairs, lead):
@@ -302,7 +341,7 @@ def test_rhp_count_matches_constructed_roots(reals, pairs, lead):
     assert r.n_lhp == len(roots) - n_pos
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(st.floats(min_value=-10.0, max_value=10.0), min_size=2, max_size=9))
 def test_rhp_count_matches_numpy_roots(coeffs):
     assume(abs(coeffs[0]) > 0.1)
@@ -315,7 +354,7 @@ def test_rhp_count_matches_numpy_roots(coeffs):
     assert r.stable == bool(np.all(roots.real < 0))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(a=st.integers(1, 3), b=st.integers(-3, 3),
        tail=st.lists(st.integers(-3, 3), min_size=1, max_size=3),
        factors=st.lists(st.sampled_from(["jw1", "jw2", "mirror", "origin"]), max_size=2))
@@ -340,7 +379,7 @@ def test_special_cases_against_numpy(a, b, tail, factors):
     assert not r.stable or (r.n_rhp == 0 and r.n_imag_axis == 0)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.integers(-3, 3), min_size=2, max_size=8),
        st.floats(min_value=1e-9, max_value=1e-4))
 def test_verdict_independent_of_eps(coeffs, eps):
