@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .actuators import CL_STATES
-from .reachability import LOOPS, reference_trim
+from .reachability import LOOPS, target_trim
 
 __all__ = ["LQRController", "design_lqr", "loop_margins"]
 
@@ -104,12 +104,7 @@ class LQRController:
         """
         key = tuple(np.round(np.asarray(ref, dtype=float), 12))
         if key not in self._ref_cache:
-            th, v0 = key
-            tr0 = self.trim
-            if abs(th - tr0.theta) < 1e-12 and abs(v0 - tr0.v0) < 1e-12:
-                tr = tr0
-            else:
-                tr = reference_trim(self.cplant, self.loop, theta_ref=th, v0_ref=v0)
+            tr = target_trim(self.cplant, self.loop, self.trim, key)
             self._ref_cache[key] = self.cplant.equilibrium(tr)
         return self._ref_cache[key]
 

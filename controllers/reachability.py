@@ -22,7 +22,8 @@ from scipy.optimize import brentq, least_squares
 
 from samara_ctrl.plant import TrimError, trim, trim_batch
 
-__all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "LOOPS"]
+__all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "target_trim",
+           "LOOPS"]
 
 LOOPS = ("pitch", "heave", "heave-psi", "mimo")
 
@@ -192,3 +193,13 @@ def _solve_2d(cplant, theta_ref, v0_ref, tr0):
             f"(closest: theta={math.degrees(trim(p, *best.x).theta):.3f} deg, "
             f"v0={trim(p, *best.x).v0:.4f} m/s)")
     return trim(p, best.x[0], best.x[1])
+
+
+def target_trim(cplant, loop: str, trim, ref):
+    """The trim holding ``ref = (theta_ref, v0_ref)``: ``trim`` itself when ``ref``
+    is its own steady state, else :func:`reference_trim` (which may raise
+    :class:`UnreachableReference`).  Shared by the LQR and MPC controllers."""
+    th, v0 = (float(v) for v in ref)
+    if abs(th - trim.theta) < 1e-12 and abs(v0 - trim.v0) < 1e-12:
+        return trim
+    return reference_trim(cplant, loop, theta_ref=th, v0_ref=v0)

@@ -129,9 +129,10 @@ def test_lqr_designs_stable_with_margins(cp, loop):
     assert ss.dt == 0.02 and ss.noutputs == len(c.inputs)
 
 
+@pytest.mark.parametrize("controller", ["lqr", "mpc"])
 @pytest.mark.parametrize("scenario", ["heave-step", "pitch-step", "gust"])
-def test_lqr_scenarios_hold(scenario):
-    out = run_scenario("norberg", scenario, "lqr")
+def test_scenarios_hold(scenario, controller):
+    out = run_scenario("norberg", scenario, controller)
     m = out["metrics"]
     assert m["criteria_hold"], m
     assert m["input_limit_violation"] == 0.0
