@@ -218,7 +218,7 @@ def test_other_fast_options_agree_with_ipopt(cplant, tr, ipopt_mimo, solver, qps
     x[0] -= math.radians(2.0)
     ref = (tr.theta, tr.v0 * 1.03)
     a = ip.plan(x, ref)
-    b = fast.plan(x, ref, iterations=5)
+    b = fast.plan(x, ref, iterations=10)
     np.testing.assert_allclose(b["u"], a["u"], atol=2e-5)
 
 
