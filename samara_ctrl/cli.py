@@ -333,8 +333,11 @@ def main(argv=None) -> int:
             TypeError, RuntimeError) as exc:
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except BrokenPipeError:            # e.g. piped into `head`: nothing left to report to
+        return EXIT_ERROR
     except OSError as exc:
-        print(f"samara-ctrl: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"samara-ctrl: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_ERROR
     return 0
 
