@@ -144,3 +144,27 @@ def test_scenarios_hold(scenario, controller):
 
 def test_open_loop_fails_the_steps():
     assert not run_scenario("norberg", "pitch-step", "open")["metrics"]["criteria_hold"]
+
+
+def test_cli_closed_loop_outputs(tmp_path, capsys):
+    from samara_ctrl.cli import main
+    js, cs, pn = tmp_path / "m.json", tmp_path / "r.csv", tmp_path / "p.png"
+    rc = main(["closed-loop", "norberg", "--controller", "lqr", "--scenario", "pitch-step",
+               "--t-end", "2.5", "--json", str(js), "--csv", str(cs), "--plot", str(pn)])
+    assert rc == 0 and "criteria HOLD" in capsys.readouterr().out
+    m = json.loads(js.read_text())
+    for key in ("settled", "settling_time", "overshoot", "steady_error", "peak_deviation",
+                "input_limit_violation", "fallbacks", "solve_time_ms"):
+        assert key in m
+    assert set(m["solve_time_ms"]) == {"median", "p99", "max"}
+    assert cs.read_text().splitlines()[0] == "t,theta,theta_dot,phi_dot,v0,psi,cd0,psi_cmd,cd0_cmd,w"
+    assert pn.stat().st_size > 10_000
+
+
+def test_cli_unreachable_reference_is_one_line_error(capsys):
+    from samara_ctrl.cli import main
+    rc = main(["closed-loop", "norberg", "--controller", "lqr", "--scenario", "heave-step",
+               "--loop", "heave-psi"])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.count("\n") == 1
+    assert "not reachable" in err and "reachable v0 range is [" in err
