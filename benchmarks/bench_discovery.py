@@ -18,8 +18,14 @@ import time
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="1 specimen, 1 % noise only")
+    ap.add_argument("--quick", action="store_true", help="1 specimen, 1 %% noise only")
+    ap.add_argument("--sizes", action="store_true",
+                    help="instead: gap shrink at 0.25, 0.5, 1 and 2 x the default effect size "
+                         "(norberg, 1 %% noise)")
+    ap.add_argument("--only", nargs="*", default=None, help="with --sizes: these effects only")
     args = ap.parse_args(argv)
+    if args.sizes:
+        return sizes(args.only)
 
     from samara_ctrl.discovery import CANDIDATES, Discovery
     from samara_ctrl.flightdata import generate_flight
@@ -68,6 +74,28 @@ def main(argv=None):
             print(f"  {e:12s} {statistics.median(v):8.1f} / {min(v):.1f}")
     print(f"run time per dataset: median {statistics.median(times):.1f} s, max {max(times):.1f} s "
           f"(6 candidates, 3 flights of 1.5 s at 100 Hz)")
+    return 0
+
+
+def sizes(only=None):
+    from samara_ctrl.discovery import CANDIDATES, Discovery
+    from samara_ctrl.flightdata import DEFAULT_EFFECT_SIZE, generate_flight
+
+    x0s = [None, [math.radians(30), 0.0, 2 * 2 * math.pi, -0.2],
+           [math.radians(10), 0.5, 8 * 2 * math.pi, -1.0]]
+    print("gap shrink (held-out, against the clean signal) by effect size, norberg, 1 % noise")
+    print(f"{'effect':12s} {'x default':>9s} {'size':>10s} {'named':>12s} {'shrink':>8s}")
+    for eff in [e for e in CANDIDATES if e != "none" and (only is None or e in only)]:
+        for factor in (0.25, 0.5, 1.0, 2.0):
+            d = DEFAULT_EFFECT_SIZE[eff]
+            # lev_lift's size is the gain k itself: scale its departure from 1
+            size = 1.0 + factor * (d - 1.0) if eff == "lev_lift" else factor * d
+            fl = [generate_flight("norberg", eff, size, seed=j, x0=x0s[j]) for j in range(3)]
+            r = Discovery("norberg").fit(fl).report()
+            g = r["gap_vs_truth"]
+            shrink = g["before"]["all"] / g["after"]["all"]
+            print(f"{eff:12s} {factor:9.2f} {size:10.4g} {r['effect']:>12s} {shrink:8.1f}"
+                  + ("" if r["effect"] == eff else f"   ({r['verdict']})"), flush=True)
     return 0
 
 
