@@ -239,8 +239,7 @@ class Discovery:
         """Least squares for one model over ``data`` (samples where ``mask``)."""
         from samara_ctrl.flightdata import CHANNELS
         extra = CANDIDATES[name]
-        names = ["f", "cd0"] + ([extra] if extra else [])
-        pnames = [n for n in names]                  # fitted entries of [u; p]
+        names = ["f", "cd0"] + ([extra] if extra else [])   # fitted entries of [u; p]
         masks = masks or [fd.mask for fd in data]
         ng = len(names)
         nuis_sizes = [len(fd.nuisance) for fd in data]
@@ -275,7 +274,7 @@ class Discovery:
             rs, js = [], []
             off = ng
             for fd, m, nv, mask in zip(data, nuis_sizes, nu, masks):
-                X, S = self._simulate(fd, pnames, vals, nv)
+                X, S = self._simulate(fd, names, vals, nv)
                 if X is None:
                     n = sum(int(mask.sum()) for _ in fd.channels)
                     r = np.full(n, 1e3)
@@ -465,13 +464,11 @@ class Discovery:
 
     def _verdict(self, ok, weak):
         if ok:
-            s = self.scores_ if hasattr(self, "scores_") else None
             msg = f"{ok[0]} beats the baseline on held-out data and BIC"
             if self.indistinguishable_:
                 msg += (f"; cannot be told apart from {', '.join(self.indistinguishable_)} on "
                         f"this data (held-out chi2 within "
                         f"{100 * SELECTION_RULE['indistinguishable_within']:.0f} %)")
-            del s
             return msg
         if weak:
             return (f"no effect confirmed; {', '.join(weak)} improve(s) the fit a little but not "
