@@ -224,14 +224,39 @@ def _check_writable(path):
         raise CLIError(f"{path}: is a folder, not a file")
 
 
+def _sigma(text):
+    out = {}
+    for part in text.split(","):
+        name, eq, val = part.partition("=")
+        name = name.strip()
+        if not eq or name not in ("theta", "phi_dot", "v0"):
+            raise argparse.ArgumentTypeError(
+                f"{part!r}: expected CHANNEL=REL with CHANNEL one of theta, phi_dot, v0")
+        try:
+            v = float(val)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{part!r}: {val!r} is not a number") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{part!r}: the relative noise must be > 0")
+        out[name] = v
+    return out
+
+
 def cmd_discover(args):
     from samara_ctrl.discovery import Discovery
-    from samara_ctrl.flightdata import read_flight_csv
+    from samara_ctrl.flightdata import read_data_csv
     for path in (args.json, args.plot):
         if path:
             _check_writable(path)
-    flights = [read_flight_csv(p) for p in args.data]
-    d = Discovery(args.specimen, progress=not args.quiet).fit(flights)
+    flights = [fl for p in args.data for fl in read_data_csv(p)]
+    kinds = {fl.is_steady for fl in flights}
+    if len(kinds) > 1:
+        raise CLIError("discover: give either flight CSVs (with a 't' column) or steady-data "
+                       "CSVs (no 't' column, one row per equilibrium), not both")
+    if args.sigma is not None and not flights[0].is_steady:
+        raise CLIError("--sigma applies to steady data only; a flight's noise is estimated from "
+                       "its samples")
+    d = Discovery(args.specimen, progress=not args.quiet).fit(flights, sigma=args.sigma)
     r = d.report()
     print(f"effect: {r['effect']} ({r['verdict']})")
     for k, v in r["parameters"].items():
@@ -313,7 +338,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("discover", help="find the effect the model misses in flight data")
     sp.add_argument("--specimen", required=True, metavar="SPEC",
                     help="specimen .toml (or catalogue name) with the nominal values")
-    sp.add_argument("data", nargs="+", metavar="DATA.csv", help="one CSV per flight")
+    sp.add_argument("data", nargs="+", metavar="DATA.csv",
+                    help="one CSV per flight (header with 't'), or steady data (no 't' column, "
+                         "one row per measured equilibrium)")
+    sp.add_argument("--sigma", type=_sigma, default=None, metavar="CH=REL,...",
+                    help="steady data: relative noise per channel, e.g. "
+                         "theta=0.01,phi_dot=0.02,v0=0.03 (default: unknown, estimated)")
     sp.add_argument("--json", metavar="OUT", help="write the result as JSON")
     sp.add_argument("--plot", metavar="OUT.png", help="before/after overlay on held-out data")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")

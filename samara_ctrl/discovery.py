@@ -43,8 +43,12 @@ __all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE"]
 CANDIDATES = {"none": None, "lev_lift": "k_lev", "roll_offset": "psi0", "seed_drag": "cds",
               "added_mass": "m_a", "updraft": "w"}
 #: The selection rule, stated: a candidate must improve BOTH criteria.
+#: Two qualifying candidates are reported as indistinguishable when their
+#: held-out chi2 are within ``indistinguishable_within`` (relative) or their
+#: BIC within ``indistinguishable_bic`` (less than "strong" evidence on the
+#: Kass-Raftery scale).
 SELECTION_RULE = {"delta_bic_max": -10.0, "holdout_improvement_min": 0.25,
-                  "indistinguishable_within": 0.10}
+                  "indistinguishable_within": 0.10, "indistinguishable_bic": 6.0}
 _UP_NAMES = tuple(INPUTS) + tuple(PARAM_NAMES)
 _PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state", 1.0, np.inf))
 _EQUATIONS = {"pitch": ("theta", "theta_dot"), "yaw": ("phi_dot", "phi"), "heave": ("v0", "z")}
@@ -204,7 +208,14 @@ class Discovery:
                 sigma[c] = max(s, 1e-6 * (np.std(y) + 1e-12))
             # channel scale for the normalised gap: its RMS (the generator's noise scale)
             scale = {c: float(np.sqrt(np.mean(y ** 2))) or 1.0 for c, y in chans.items()}
-            psi = float(np.mean(fl.inputs["psi"])) if "psi" in fl.inputs else 0.0
+            if "cd0" in fl.inputs and np.ptp(fl.inputs["cd0"]) > 0:
+                raise ValueError(f"{fl.source}: a time-varying 'cd0' input is not supported by "
+                                 f"the discrepancy workflow (C_D0 is the tunable it calibrates); "
+                                 f"drop the column")
+            if "psi" in fl.inputs and np.ptp(fl.inputs["psi"]) > 1e-12:
+                raise ValueError(f"{fl.source}: a time-varying 'psi' input is not supported by "
+                                 f"the discrepancy workflow yet; give flights at constant psi")
+            psi = float(fl.inputs["psi"][0]) if "psi" in fl.inputs else 0.0
             data.append(_FlightData(fl, np.asarray(fl.t, dtype=float), chans, sigma, scale, x0,
                                     nuis, psi, wp, np.ones(len(fl.t), bool)))
         return data
@@ -367,18 +378,52 @@ class Discovery:
         return gap
 
     # ------------------------------------------------------------------
-    def fit(self, flights):
+    def fit(self, flights, *, specimens=None, sigma=None):
         """Run the workflow on a list of :class:`~samara_ctrl.flightdata.Flight`.
+
+        Parameters
+        ----------
+        flights : list of Flight
+            Transient flights, or steady rows (``t is None``, from
+            :func:`~samara_ctrl.flightdata.read_steady_csv`); not a mix.
+        specimens : list, optional
+            Steady rows only: the specimen of each row (names, TOML paths or
+            :class:`SamaraParams`), when rows come from several specimens.
+            Each specimen gets its own ``f`` and ``C_D0``; a candidate's
+            parameter is shared (see :mod:`samara_ctrl.discovery_steady`).
+            Default: every row is of ``spec``.
+        sigma : dict, optional
+            Steady rows only: relative noise level per channel (e.g.
+            ``{"theta": 0.01, "phi_dot": 0.02, "v0": 0.03}``); default
+            unknown, profiled out of the likelihood.
 
         Returns
         -------
         self
+
+        Raises
+        ------
+        ValueError
+            No flights; a mix of steady and transient data; too few steady
+            values to test an effect; ``specimens`` or ``sigma`` with
+            transient flights; a time-varying ``psi`` or a ``cd0`` input.
         """
         t0 = time.perf_counter()
         self._pred = {}
+        self._steady = None
         flights = list(flights)
         if not flights:
             raise ValueError("no flights given")
+        steady = [fl.is_steady for fl in flights]
+        if any(steady) and not all(steady):
+            raise ValueError("give either transient flights or steady rows, not a mix "
+                             f"({sum(steady)} steady, {len(steady) - sum(steady)} transient)")
+        if all(steady):
+            return self._fit_steady(flights, specimens, sigma, t0)
+        if specimens is not None or sigma is not None:
+            raise ValueError("specimens= and sigma= apply to steady rows only; transient "
+                             "flights are of the one specimen given to Discovery and their "
+                             "noise is estimated from the data")
         data = self._prepare(flights)
         if len(data) >= 2:
             train, test = data[:-1], data[-1:]
@@ -422,19 +467,7 @@ class Discovery:
         for name, s in scores.items():
             s["delta_bic"] = s["bic"] - b["bic"]
             s["holdout_improvement"] = 1.0 - s["holdout_chi2"] / b["holdout_chi2"]
-        rule = SELECTION_RULE
-        ok = [n for n in scores if n != "none" and scores[n]["delta_bic"] < rule["delta_bic_max"]
-              and scores[n]["holdout_improvement"] > rule["holdout_improvement_min"]]
-        ok.sort(key=lambda n: scores[n]["holdout_chi2"])
-        self.effect_ = ok[0] if ok else "none"
-        self.indistinguishable_ = []
-        if len(ok) >= 2:
-            best = scores[ok[0]]["holdout_chi2"]
-            self.indistinguishable_ = [n for n in ok[1:] if scores[n]["holdout_chi2"]
-                                       <= best * (1 + rule["indistinguishable_within"])]
-        weak = [n for n in scores if n != "none" and n not in ok
-                and (scores[n]["delta_bic"] < 0 or scores[n]["holdout_improvement"] > 0.02)]
-        self.verdict_ = self._verdict(ok, weak)
+        self._select(scores)
         self.baseline_ = fits["none"]
         self.candidates_ = fits
         self.scores_ = scores
@@ -462,13 +495,297 @@ class Discovery:
         self._log(f"selected: {self.effect_} ({self.verdict_}); {self.elapsed_:.1f} s")
         return self
 
+    # ------------------------------------------------------------------
+    # steady rows (measured equilibria)
+    def _extra(self, name):
+        from types import SimpleNamespace
+        pn = CANDIDATES[name]
+        if pn is None:
+            return None
+        return SimpleNamespace(name=pn, neutral=self._neutral[pn], bounds=self._bounds[pn],
+                               scale=self._scale[pn])
+
+    def _steady_problem(self, rows, specimens, sigma):
+        from samara_ctrl.discovery_steady import SteadyProblem
+        from samara_ctrl.plant.system import resolve_params
+        if specimens is None:
+            specs = [self.base] * len(rows)
+        else:
+            specimens = list(specimens)
+            if len(specimens) != len(rows):
+                raise ValueError(f"specimens has {len(specimens)} entries for {len(rows)} rows; "
+                                 f"give one specimen per row")
+            specs = [resolve_params(s) for s in specimens]
+        return SteadyProblem(rows, specs, sigma, self.n_nodes)
+
+    def _steady_rel(self, prob, names, values, rows):
+        """Relative errors (model - measured) / |measured| (NaN where unmeasured), and the
+        same against the clean values when known."""
+        Y, _ = prob.predict(names, values, rows)
+        if Y is None:
+            full = np.full((len(rows), 3), np.nan)
+            return full, full
+        rel = np.where(prob.mask[rows], (Y - prob.y[rows]) / np.abs(prob.y[rows]), np.nan)
+        tru = None
+        if prob.truth is not None:
+            tru = np.where(prob.mask[rows], (Y - prob.truth[rows]) / np.abs(prob.y[rows]), np.nan)
+        return rel, tru
+
+    @staticmethod
+    def _steady_gap(rel):
+        from samara_ctrl.discovery_steady import STEADY_CHANNELS
+        gap = {c: float(np.sqrt(np.nanmean(rel[:, k] ** 2)))
+               for k, c in enumerate(STEADY_CHANNELS) if np.isfinite(rel[:, k]).any()}
+        gap["all"] = float(np.sqrt(np.nanmean(rel ** 2)))
+        return gap
+
+    def _steady_result(self, prob, name, fr):
+        """FitResult of one steady fit (labelled parameters, covariance)."""
+        names, v, free = fr["names"], fr["values"], fr["free"]
+        r, J = fr["r"], fr["J"]
+        n, k = r.size, len(free)
+        rss = float(r @ r)
+        if prob.known_sigma:
+            bic = rss + k * math.log(n)
+            s2 = max(1.0, rss / max(n - k, 1))
+        else:
+            bic = n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
+            s2 = rss / max(n - k, 1)
+        cov = np.linalg.pinv(J.T @ J) * s2
+        sd = np.sqrt(np.maximum(np.diag(cov), 0)) * fr["scale"]
+        labels = [prob.label(nm) for nm in names]
+        params = {labels[j]: float(v[j]) for j in range(len(names))}
+        stderr = {labels[free[j]]: float(sd[j]) for j in range(k)}
+        corr = {}
+        extra = CANDIDATES[name]
+        for a in range(k):
+            for b in range(a + 1, k):
+                la, lb = labels[free[a]], labels[free[b]]
+                if len(prob.specs) > 1 and extra not in (la, lb):
+                    continue            # several specimens: only the effect's correlations
+                den = math.sqrt(max(cov[a, a] * cov[b, b], 1e-300))
+                corr[f"{la}~{lb}"] = float(cov[a, b] / den)
+        msg = fr["message"] + (f"; at bound: {[prob.label(b) for b in fr['at_bound']]}"
+                               if fr["at_bound"] else "")
+        return FitResult(name, params, stderr, corr, rss, n, k, bic, fr["success"], msg)
+
+    def _fit_steady(self, rows, specimens, sigma, t0):
+        prob = self._steady_problem(rows, specimens, sigma)
+        G, n_rows = len(prob.specs), len(rows)
+        every = np.arange(n_rows)
+        n_obs = int(prob.mask.sum())
+        if G >= 2:
+            folds = [np.flatnonzero(prob.groups == g) for g in range(G)]
+            self.holdout_ = f"leave one specimen out ({G} specimens)"
+            if not any(prob.mask[f].sum() > 2 for f in folds):
+                raise ValueError(f"steady data: no specimen has more than 2 measured values, so "
+                                 f"its own f and C_D0 fit it exactly and nothing is left to test "
+                                 f"an effect on; measure theta, phi_dot and v0")
+        else:
+            folds = [np.array([i]) for i in range(n_rows)]
+            self.holdout_ = f"leave one row out ({n_rows} rows)"
+            if n_rows < 2 or n_obs - int(prob.mask.sum(axis=1).max()) <= 3:
+                raise ValueError(
+                    f"steady data: {n_rows} row(s) with {n_obs} measured values of one specimen "
+                    f"are too few to test an effect with f, C_D0 and one effect parameter on "
+                    f"held-out rows; give at least 2 rows (e.g. at several psi) with theta, "
+                    f"phi_dot and v0")
+        if n_obs <= 2 * G + 1:
+            raise ValueError(f"steady data: {n_obs} measured values for {2 * G} tunables "
+                             f"(f and C_D0 per specimen) leave no degree of freedom to test an "
+                             f"effect; add rows or channels")
+        self._log(f"{n_rows} steady row(s) of {G} specimen(s); {self.holdout_}")
+        fits, scores, cv_rel = {}, {}, {}
+        for name in self.candidate_names:
+            tc = time.perf_counter()
+            extra = self._extra(name)
+            if extra is not None and not prob.identifiable(extra, every):
+                scores[name] = {"identifiable": False, "bic": None, "holdout_chi2": None,
+                                "gap": None, "parameters": None,
+                                "note": f"{extra.name} does not move any equilibrium: not "
+                                        f"identifiable from steady data"}
+                self._log(f"  {name:12s} not identifiable from steady data")
+                continue
+            fr = prob.fit(extra, every)
+            fits[name] = self._steady_result(prob, name, fr)
+            rel = np.full((n_rows, 3), np.nan)
+            tru = np.full((n_rows, 3), np.nan)
+            r_ho = []
+            for fold in folds:
+                train = np.setdiff1d(every, fold)
+                if G >= 2:
+                    fixed = None
+                    if extra is not None:
+                        ft = prob.fit(extra, train)
+                        fixed = {(extra.name, None): ft["values"][-1]}
+                    fh = prob.fit(extra, fold, fixed=fixed)
+                else:
+                    fh = prob.fit(extra, train)
+                r_ho.append(prob.residual(fh["names"], fh["values"], fold)[0])
+                rl, tr = self._steady_rel(prob, fh["names"], fh["values"], fold)
+                rel[fold] = rl
+                if tr is not None:
+                    tru[fold] = tr
+            r_ho = np.concatenate(r_ho)
+            chi2_ho = float(r_ho @ r_ho)
+            cv_rel[name] = rel
+            scores[name] = {"identifiable": True, "bic": fits[name].bic, "holdout_chi2": chi2_ho,
+                            "gap": self._steady_gap(rel), "parameters": fits[name].parameters}
+            if prob.truth is not None:
+                scores[name]["truth_gap"] = self._steady_gap(tru)
+            self._log(f"  {name:12s} RSS {fits[name].chi2:10.4g}  held-out {chi2_ho:10.4g}  "
+                      f"({time.perf_counter() - tc:.1f} s)")
+        b = scores["none"]
+        for nm, sc in scores.items():
+            if sc["identifiable"]:
+                sc["delta_bic"] = sc["bic"] - b["bic"]
+                sc["holdout_improvement"] = (1.0 - sc["holdout_chi2"] / b["holdout_chi2"]
+                                             if b["holdout_chi2"] > 0 else 0.0)
+            else:
+                sc["delta_bic"] = sc["holdout_improvement"] = None
+        self._select(scores)
+        self.baseline_ = fits["none"]
+        self.candidates_ = fits
+        self.scores_ = scores
+        self.final_ = fits[self.effect_]
+        self.gap_before_ = scores["none"]["gap"]
+        self.gap_after_ = scores[self.effect_]["gap"]
+        rss = self.final_.chi2
+        if prob.known_sigma:
+            from samara_ctrl.discovery_steady import STEADY_CHANNELS
+            self.noise_floor_ = {c: float(prob.sigma[k]) for k, c in enumerate(STEADY_CHANNELS)
+                                 if prob.mask[:, k].any()}
+            self.noise_floor_["all"] = float(np.sqrt(np.mean(
+                (np.broadcast_to(prob.sigma, prob.mask.shape)[prob.mask]) ** 2)))
+        else:
+            self.noise_floor_ = {"all": float(math.sqrt(rss / max(self.final_.n - self.final_.k,
+                                                                   1))),
+                                 "note": "estimated from the selected fit's residual scatter "
+                                         "(no sigma given)"}
+        self.truth_gap_ = None
+        if prob.truth is not None:
+            self.truth_gap_ = {"before": scores["none"]["truth_gap"],
+                               "after": scores[self.effect_]["truth_gap"]}
+        self.localisation_ = self._localise_steady(prob, fits["none"])
+        extra = CANDIDATES[self.effect_]
+        fp = self.final_.parameters
+
+        def plant(g):
+            sp = prob.specs[g]
+            lab = (lambda n: n) if G == 1 else (lambda n: f"{n}[{sp.name}]")
+            kw = {"f": fp[lab("f")], "cd0": fp[lab("cd0")]}
+            if extra in PARAM_NAMES:
+                kw[extra] = fp[extra]
+            return sp.replace(**kw)
+
+        self.params_ = plant(0) if G == 1 else {sp.name: plant(g) for g, sp in enumerate(prob.specs)}
+        self.updraft_ = fp.get("w", 0.0)
+        self.elapsed_ = time.perf_counter() - t0
+        self._data = prob
+        self._steady = {"problem": prob}
+        self.heldout_relative_errors_ = cv_rel
+        self._log(f"selected: {self.effect_} ({self.verdict_}); {self.elapsed_:.1f} s")
+        return self
+
+    def _localise_steady(self, prob, fit):
+        from samara_ctrl.discovery_steady import STEADY_CHANNELS
+        extra = None
+        names, *_ = prob.layout(extra, list(range(len(prob.specs))))
+        vals = np.array([fit.parameters[prob.label(nm)] for nm in names])
+        rel, _ = self._steady_rel(prob, names, vals, np.arange(len(prob.rows)))
+        unit_scale = prob.sigma if prob.known_sigma else np.ones(3)
+        channels = {c: float(np.sqrt(np.nanmean((rel[:, k] / unit_scale[k]) ** 2)))
+                    for k, c in enumerate(STEADY_CHANNELS) if prob.mask[:, k].any()}
+        mean_rel = {c: float(np.nanmean(rel[:, k])) for k, c in enumerate(STEADY_CHANNELS)
+                    if prob.mask[:, k].any()}
+        rows = {r.source: {c: (None if not np.isfinite(rel[i, k]) else float(rel[i, k]))
+                           for k, c in enumerate(STEADY_CHANNELS)}
+                for i, r in enumerate(prob.rows)}
+        equations = {eq: max([channels[c] for c in cs if c in channels], default=None)
+                     for eq, cs in _EQUATIONS.items()}
+        worst = max((e for e in equations if equations[e] is not None), key=lambda e: equations[e])
+        allv = float(np.sqrt(np.nanmean((rel / unit_scale) ** 2)))
+        return {"unit": ("RMS of the baseline relative error / sigma (1 = at the noise floor)"
+                         if prob.known_sigma else
+                         "RMS of the baseline relative error (model - measured) / |measured|"),
+                "channels": channels, "mean_relative_error": mean_rel, "rows": rows,
+                "phases": {"first transient": None, "settling": None, "steady state": allv},
+                "equations": equations, "worst_channel": max(channels, key=channels.get),
+                "worst_phase": "steady state", "worst_equation": worst}
+
+    def _select(self, scores):
+        rule = SELECTION_RULE
+        ok = [n for n, s in scores.items() if n != "none" and s.get("delta_bic") is not None
+              and s["delta_bic"] < rule["delta_bic_max"]
+              and s["holdout_improvement"] > rule["holdout_improvement_min"]]
+        ok.sort(key=lambda n: scores[n]["holdout_chi2"])
+        self.effect_ = ok[0] if ok else "none"
+        self.indistinguishable_ = []
+        if len(ok) >= 2:
+            best, bic = scores[ok[0]]["holdout_chi2"], scores[ok[0]]["bic"]
+            self.indistinguishable_ = [
+                n for n in ok[1:]
+                if scores[n]["holdout_chi2"] <= best * (1 + rule["indistinguishable_within"])
+                or abs(scores[n]["bic"] - bic) < rule["indistinguishable_bic"]]
+        weak = [n for n, s in scores.items() if n != "none" and n not in ok
+                and s.get("delta_bic") is not None
+                and (s["delta_bic"] < 0 or s["holdout_improvement"] > 0.02)]
+        self.verdict_ = self._verdict(ok, weak)
+
+    def required_effect(self, rows, specimens=None):
+        """Per specimen, the size of each candidate that would explain its steady rows.
+
+        For every specimen separately, fits ``f``, ``C_D0`` and the candidate's
+        parameter to that specimen's rows (with one row of ``theta``,
+        ``phi_dot`` and ``v0`` this is an exact solve: 3 values, 3 unknowns).
+        A candidate that can explain the data only beyond its physical range
+        (for example a negative seed drag) ends at its bound and leaves a
+        residual.
+
+        Parameters
+        ----------
+        rows : list of Flight
+            Steady rows.
+        specimens : list, optional
+            Specimen of each row (default all ``spec``).
+
+        Returns
+        -------
+        dict
+            ``{specimen: {"none": {"residual_rms": ...}, candidate:
+            {"parameter", "value", "residual_rms", "at_bound", "f", "cd0"}}}``;
+            residuals are RMS relative errors.  Candidates with no steady
+            effect are left out.
+        """
+        prob = self._steady_problem(list(rows), specimens, None)
+        out = {}
+        for g, sp in enumerate(prob.specs):
+            sel = np.flatnonzero(prob.groups == g)
+            res = {}
+            for name in self.candidate_names:
+                extra = self._extra(name)
+                if extra is not None and not prob.identifiable(extra, sel):
+                    continue
+                fr = prob.fit(extra, sel)
+                rel, _ = self._steady_rel(prob, fr["names"], fr["values"], sel)
+                entry = {"residual_rms": float(np.sqrt(np.nanmean(rel ** 2))),
+                         "f": float(fr["values"][0]), "cd0": float(fr["values"][1])}
+                if extra is not None:
+                    entry.update(parameter=extra.name, value=float(fr["values"][-1]),
+                                 at_bound=(extra.name, None) in fr["at_bound"]
+                                 or (extra.name, g) in fr["at_bound"])
+                res[name] = entry
+            out[sp.name] = res
+        return out
+
     def _verdict(self, ok, weak):
         if ok:
             msg = f"{ok[0]} beats the baseline on held-out data and BIC"
             if self.indistinguishable_:
                 msg += (f"; cannot be told apart from {', '.join(self.indistinguishable_)} on "
                         f"this data (held-out chi2 within "
-                        f"{100 * SELECTION_RULE['indistinguishable_within']:.0f} %)")
+                        f"{100 * SELECTION_RULE['indistinguishable_within']:.0f} % or BIC within "
+                        f"{SELECTION_RULE['indistinguishable_bic']:g})")
             return msg
         if weak:
             return (f"no effect confirmed; {', '.join(weak)} improve(s) the fit a little but not "
@@ -519,9 +836,13 @@ class Discovery:
             "noise_floor": self.noise_floor_,
             "gap_vs_truth": self.truth_gap_,
             "holdout": self.holdout_, "selection_rule": SELECTION_RULE,
+            "data": "steady" if self._steady else "transient",
             "candidates": [{"name": n, "score": s["holdout_chi2"], "delta_bic": s["delta_bic"],
                             "holdout_improvement": s["holdout_improvement"], "gap": s["gap"],
-                            "parameters": s["parameters"]} for n, s in self.scores_.items()],
+                            "parameters": s["parameters"],
+                            **({"identifiable": False, "note": s["note"]}
+                               if s.get("identifiable") is False else {})}
+                           for n, s in self.scores_.items()],
             "localisation": self.localisation_, "elapsed_s": self.elapsed_,
         }
 
@@ -529,6 +850,8 @@ class Discovery:
         """Before/after overlay on the held-out data: measured, baseline, augmented."""
         import matplotlib.pyplot as plt
 
+        if self._steady:
+            return self._plot_steady(fig)
         res_b, test, masks = self._pred["none"]
         res_a, _, _ = self._pred[self.effect_]
         fd, rb, ra, m = test[0], res_b[0], res_a[0], masks[0]
@@ -553,5 +876,37 @@ class Discovery:
         gb, ga = self.gap_before_["all"], self.gap_after_["all"]
         fig.suptitle(f"{self.base.name}: held-out data ({self.holdout_}); effect: {self.effect_}; "
                      f"gap {gb:.4f} -> {ga:.4f}")
+        fig.tight_layout()
+        return fig
+
+    def _plot_steady(self, fig=None):
+        """Held-out relative error per row and channel: baseline against the selection."""
+        import matplotlib.pyplot as plt
+        from samara_ctrl.discovery_steady import STEADY_CHANNELS
+
+        prob, cv = self._steady["problem"], self.heldout_relative_errors_
+        chans = [c for k, c in enumerate(STEADY_CHANNELS) if prob.mask[:, k].any()]
+        if fig is None:
+            fig, _ = plt.subplots(len(chans), 1, figsize=(9, 2.4 * len(chans)), sharex=True)
+        axes = np.atleast_1d(np.asarray(fig.axes))
+        labels = [r.source.rsplit("/", 1)[-1] + f"\npsi {math.degrees(ps):.1f} deg"
+                  for r, ps in zip(prob.rows, prob.psi)]
+        xs = np.arange(len(prob.rows))
+        for ax, c in zip(axes, chans):
+            k = STEADY_CHANNELS.index(c)
+            ax.bar(xs - 0.2, 100 * cv["none"][:, k], 0.4, color="tab:red",
+                   label="baseline (f, C_D0 refit)")
+            if self.effect_ != "none":
+                ax.bar(xs + 0.2, 100 * cv[self.effect_][:, k], 0.4, color="tab:blue",
+                       label=f"with {self.effect_}")
+            ax.axhline(0, color="0.3", lw=0.8)
+            ax.set_ylabel(f"{c} error (%)")
+            ax.grid(True, axis="y", alpha=0.3)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xticks(xs, labels, rotation=30, ha="right", fontsize=8)
+        axes[-1].set_xlabel("held-out steady row")
+        gb, ga = self.gap_before_["all"], self.gap_after_["all"]
+        fig.suptitle(f"steady data ({self.holdout_}); effect: {self.effect_}; "
+                     f"gap {gb:.4f} -> {ga:.4f} (RMS relative error)")
         fig.tight_layout()
         return fig

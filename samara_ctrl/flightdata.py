@@ -151,8 +151,9 @@ __all__ = [
     "CHANNELS", "INPUT_COLUMNS", "STEADY_CHANNELS", "UNITS", "X0_DEFAULTS",
     "MIN_SAMPLES", "MIN_SPAN_S", "MAX_SPAN_S", "MIN_STEADY_PHI_DOT", "SCALE_FLOOR",
     "EFFECTS", "EFFECT_PARAMETER", "EFFECT_SIZE_UNIT", "DEFAULT_EFFECT_SIZE", "DEFAULT_X0",
-    "FlightDataError", "Flight", "read_flight_csv", "read_steady_csv", "write_steady_csv",
-    "effect_parameters", "generate_flight", "effect_signature",
+    "FlightDataError", "Flight", "read_flight_csv", "read_steady_csv", "read_data_csv",
+    "write_steady_csv",
+    "effect_parameters", "generate_flight", "generate_steady", "effect_signature",
 ]
 
 #: Measured channels, in the canonical column order (the model's states).
@@ -718,6 +719,36 @@ def read_steady_csv(path) -> list:
     return out
 
 
+def read_data_csv(path) -> list:
+    """Read a flight or a steady-data file, told apart by the ``t`` column.
+
+    A header with ``t`` is a transient flight (:func:`read_flight_csv`);
+    without ``t`` it is steady data, one row per measured equilibrium
+    (:func:`read_steady_csv`).  A file without ``t`` whose header names a
+    transient-only channel (``theta_dot``, ``phi``, ``z``) is an error: a
+    flight that lost its time column, not steady data.
+
+    Returns
+    -------
+    list of Flight
+        ``[flight]`` for a transient file, the rows for a steady file.
+
+    Raises
+    ------
+    FlightDataError
+    """
+    path, header, hline, _ = _read_table(path, "data")
+    if "t" in header:
+        return [read_flight_csv(path)]
+    moving = [h for h in header if h in ("theta_dot", "phi", "z")]
+    if moving:
+        raise FlightDataError(
+            path, f"no 't' column, but the header names {moving}, which only a transient has: "
+                  f"add the time column 't' (s) for a flight; a steady file (one row per "
+                  f"equilibrium) has only {list(STEADY_CHANNELS + INPUT_COLUMNS)}", hline)
+    return read_steady_csv(path)
+
+
 # --------------------------------------------------------------------------
 # synthetic flights
 # --------------------------------------------------------------------------
@@ -945,3 +976,71 @@ def effect_signature(spec, effect: str, size=None, *, t_end: float = 1.5, rate_h
     if unknown:
         raise ValueError(f"unknown channel(s) {unknown}; sampled channels are {list(eff)}")
     return {k: float(np.sqrt(np.mean((eff[k] - ref[k]) ** 2)) / _scale(k, eff[k])) for k in names}
+
+
+def generate_steady(spec, effect: str = "none", size=None, *, psi=(0.0,), noise: float = 0.01,
+                    drop=(), seed=0, cd0=None) -> list:
+    """Synthetic measured equilibria of the one model with ONE hidden effect.
+
+    One steady row per commanded feathering angle in ``psi``: the model's
+    trim (:func:`samara_ctrl.plant.trim`) with the effect switched on, plus
+    white Gaussian noise of standard deviation ``noise * |value|`` on each of
+    ``theta``, ``phi_dot`` and ``v0`` (relative, like a percent error).
+
+    Parameters
+    ----------
+    spec : str or SamaraParams
+        Specimen with neutral effect parameters.
+    effect, size
+        As in :func:`generate_flight`.  ``added_mass`` has no steady
+        signature (an equilibrium does not accelerate); it is accepted, and
+        the rows then equal the effect-free ones.
+    psi : sequence of float, optional
+        Commanded feathering angles (rad), one row each (default ``(0,)``).
+    noise : float, optional
+        Relative noise level (default 0.01).
+    drop : iterable of str, optional
+        Steady channels to leave out.
+    seed : int, optional
+        Seed of ``numpy.random.default_rng``.
+    cd0 : float, optional
+        The true C_D0 (default the specimen's).
+
+    Returns
+    -------
+    list of Flight
+        Steady rows (``t=None``) with ``inputs={"psi": ...}``, the clean
+        values in ``truth`` and the settings in ``metadata``.
+    """
+    p = _params(spec)
+    _setup(p, 1.0, 1.0, None, False)                 # neutral-specimen check
+    if isinstance(noise, bool) or not isinstance(noise, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(noise) or noise < 0:
+        raise ValueError(f"noise must be a finite number >= 0 (relative), got {noise!r}")
+    psi = np.atleast_1d(np.asarray(psi, dtype=float))
+    if psi.ndim != 1 or psi.size == 0 or not np.all(np.isfinite(psi)):
+        raise ValueError(f"psi must be a non-empty sequence of finite angles (rad), got {psi!r}")
+    if np.any(np.abs(psi) >= math.pi / 2):
+        raise ValueError(f"psi {psi.tolist()} must be radians with |psi| < pi/2")
+    drop = (drop,) if isinstance(drop, str) else tuple(drop)
+    for d in drop:
+        if d not in STEADY_CHANNELS:
+            raise ValueError(f"cannot drop {d!r}: the steady channels are {list(STEADY_CHANNELS)}")
+    if len(set(drop)) >= len(STEADY_CHANNELS):
+        raise ValueError("drop leaves no measured channel")
+    cd0 = p.cd0 if cd0 is None else float(cd0)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k, ps in enumerate(psi):
+        extra = effect_parameters(p, effect, size, psi=float(ps), cd0=cd0)
+        w = extra.get("w", 0.0)
+        pe = p.replace(**{a: b for a, b in extra.items() if a != "w"})
+        tr = trim(pe, float(ps), cd0, w)
+        clean = {"theta": float(tr.x[0]), "phi_dot": float(tr.x[2]), "v0": float(tr.x[3])}
+        noisy = {c: v * (1.0 + noise * rng.standard_normal()) for c, v in clean.items()}
+        rows.append(Flight(t=None, channels={c: v for c, v in noisy.items() if c not in drop},
+                           inputs={"psi": float(ps)}, source=f"generated:{p.name}:row{k}",
+                           truth=clean,
+                           metadata={"specimen": p.name, "effect": effect, "parameters": extra,
+                                     "noise": float(noise), "seed": seed, "cd0": cd0}))
+    return rows
