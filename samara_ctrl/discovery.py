@@ -1,7 +1,9 @@
 """Model-discrepancy workflow: find where the model and measured flights
 disagree, name the missing physical effect, add it, and show the gap shrink.
 
-Status: core of issue #5 (transient flights).  ``Discovery(spec).fit(flights)``
+``Discovery(spec).fit(flights)`` takes transient flights (CSV with ``t``) or
+steady rows (measured equilibria, CSV without ``t``; see
+:mod:`samara_ctrl.discovery_steady`, also for rows of several specimens), and
 
 1. **calibrates the baseline**: fits the paper's two tunables ``f`` and
    ``C_D0`` (and every unmeasured initial state, as a nuisance per flight);
@@ -11,8 +13,10 @@ Status: core of issue #5 (transient flights).  ``Discovery(spec).fit(flights)``
 3. **tests the named candidates** (:data:`CANDIDATES`), each an option of the
    one model fitted together with ``f`` and ``C_D0``;
 4. **selects** with held-out data (the last flight, or the last 40 % of a
-   single flight) *and* an information criterion (BIC), and reports
-   ``none`` unless a candidate wins on both by the stated margins;
+   single flight; for steady rows, leave one row or one specimen out) *and*
+   an information criterion (BIC), and reports ``none`` unless a candidate
+   wins on both by the stated margins (:data:`SELECTION_RULE`); qualifying
+   candidates that the data cannot separate are reported together;
 5. returns the **augmented plant** parameters with the effect's estimate,
    its standard error and its correlation with ``f`` and ``C_D0``;
 6. reports the **gap** (normalised RMS per channel, held-out) before and
@@ -220,14 +224,22 @@ class Discovery:
                                     nuis, psi, wp, np.ones(len(fl.t), bool)))
         return data
 
-    def _simulate(self, fd, fit_names, values, nuis_values):
-        """States and sensitivities at the flight's samples."""
+    def _simulate(self, fd, fit_names, values, nuis_values, sens=True):
+        """States and sensitivities at the flight's samples (``sens=False``: states only,
+        from the plain model ODE; ``S`` is then None)."""
         up = np.concatenate([[fd.psi, values.get("cd0", self.base.cd0), values.get("w", 0.0)],
                              self.base.replace(**{k: v for k, v in values.items()
                                                   if k in PARAM_NAMES}).vector()])
         x0 = fd.x0.copy()
         for i, v in zip(fd.nuisance, nuis_values):
             x0[i] += v
+        if not sens:
+            F = _sens_integrator(tuple(fd.t), (), (), fd.with_position, self.n_nodes)
+            try:
+                Z = np.asarray(F(x0=x0, p=up)["xf"])
+            except RuntimeError:
+                return None, None
+            return np.hstack([x0[:, None], Z]), None
         F = _sens_integrator(tuple(fd.t), tuple(fit_names), fd.nuisance, fd.with_position,
                              self.n_nodes)
         nx = x0.size
@@ -246,8 +258,10 @@ class Discovery:
         S = Z[nx:].reshape(ncol, nx, -1).transpose(1, 0, 2)      # (nx, ncol, N)
         return X, S
 
-    def _fit(self, name, data, masks=None):
-        """Least squares for one model over ``data`` (samples where ``mask``)."""
+    def _fit(self, name, data, masks=None, init=None):
+        """Least squares for one model over ``data`` (samples where ``mask``).
+
+        ``init = (values, nuisance)`` warm-starts it (e.g. a fold from the all-data fit)."""
         from samara_ctrl.flightdata import CHANNELS
         extra = CANDIDATES[name]
         names = ["f", "cd0"] + ([extra] if extra else [])   # fitted entries of [u; p]
@@ -265,8 +279,19 @@ class Discovery:
                 lb.append([-np.inf])
                 ub.append([np.inf])
         z0, lb, ub = np.concatenate(z0), np.concatenate(lb), np.concatenate(ub)
-        z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
         nuis_scale = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
+        if init is not None:
+            vals0, nus0 = init
+            z0[:ng] = np.array([vals0[n] for n in names]) / g_scale
+            off = ng
+            for fd, nv in zip(data, nus0):
+                for j, i in enumerate(fd.nuisance):
+                    z0[off + j] = nv[j] / nuis_scale[i]
+                off += len(fd.nuisance)
+        z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
+        # a warm-started fold needs its cost to ~1e-6 (held-out chi2 to a fraction of one
+        # unit); the all-data fit gives the estimates and BIC and is solved tighter
+        tol = 1e-6 if init is not None else 1e-9
         cache = {}
 
         def unpack(z):
@@ -276,6 +301,19 @@ class Discovery:
                 nu.append([z[off + j] * nuis_scale[fd.nuisance[j]] for j in range(m)])
                 off += m
             return vals, nu
+
+        def residual_only(z):
+            key = z.tobytes()
+            if key in cache:
+                return cache[key][0]
+            vals, nu = unpack(z)
+            rs = []
+            for fd, nv, mask in zip(data, nu, masks):
+                X, _ = self._simulate(fd, names, vals, nv, sens=False)
+                for c, y in fd.channels.items():
+                    rs.append(np.full(int(mask.sum()), 1e3) if X is None else
+                              (X[CHANNELS.index(c)] - y)[mask] / fd.sigma[c])
+            return np.concatenate(rs)
 
         def evaluate(z):
             key = z.tobytes()
@@ -309,9 +347,11 @@ class Discovery:
             cache[key] = out
             return out
 
-        sol = least_squares(lambda z: evaluate(z)[0], z0, jac=lambda z: evaluate(z)[1],
+        # residual-only trial points integrate the plain ODE; the sensitivity ODE runs
+        # only where the optimiser asks for a Jacobian
+        sol = least_squares(residual_only, z0, jac=lambda z: evaluate(z)[1],
                             bounds=(lb, ub), method="trf", x_scale="jac", max_nfev=60,
-                            xtol=1e-10, ftol=1e-10)
+                            xtol=tol, ftol=tol)
         r, J = evaluate(sol.x)
         chi2 = float(r @ r)
         n = r.size
@@ -344,25 +384,36 @@ class Discovery:
         return out
 
     def _refit_nuisance(self, fit, data):
-        """Fit only the held-out flights' unmeasured initial states, globals fixed."""
+        """Fit only the held-out flights' initial states, globals fixed (Gauss-Newton with
+        the exact sensitivities of the states to the initial state)."""
         from samara_ctrl.flightdata import CHANNELS
-        extra = CANDIDATES[fit.name]
-        names = ["f", "cd0"] + ([extra] if extra else [])
         nus = []
         for fd in data:
             if not fd.nuisance:
                 nus.append([])
                 continue
             sc = np.array([{0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}[i] for i in fd.nuisance])
+            n_res = sum(len(y) for y in fd.channels.values())
+            cache = {}
 
-            def res(z, fd=fd, sc=sc):
-                X, _ = self._simulate(fd, names, fit.parameters, list(z * sc))
-                if X is None:
-                    return np.full(sum(len(y) for y in fd.channels.values()), 1e3)
-                return np.concatenate([(X[CHANNELS.index(c)] - y) / fd.sigma[c]
-                                       for c, y in fd.channels.items()])
+            def ev(z, fd=fd, sc=sc, cache=cache, n_res=n_res):
+                key = z.tobytes()
+                if key not in cache:
+                    cache.clear()
+                    X, S = self._simulate(fd, (), fit.parameters, list(z * sc))
+                    if X is None:
+                        cache[key] = (np.full(n_res, 1e3), np.zeros((n_res, z.size)))
+                    else:
+                        rs, js = [], []
+                        for c, y in fd.channels.items():
+                            i = CHANNELS.index(c)
+                            rs.append((X[i] - y) / fd.sigma[c])
+                            js.append(S[i].T * sc / fd.sigma[c])
+                        cache[key] = (np.concatenate(rs), np.vstack(js))
+                return cache[key]
 
-            sol = least_squares(res, np.zeros(len(fd.nuisance)), method="lm", max_nfev=50)
+            sol = least_squares(lambda z: ev(z)[0], np.zeros(len(fd.nuisance)),
+                                jac=lambda z: ev(z)[1], method="lm", max_nfev=50)
             nus.append(list(sol.x * sc))
         return nus
 
@@ -425,31 +476,37 @@ class Discovery:
                              "flights are of the one specimen given to Discovery and their "
                              "noise is estimated from the data")
         data = self._prepare(flights)
+        all_masks = [np.ones(len(fd.t), bool) for fd in data]
         if len(data) >= 2:
-            train, test = data[:-1], data[-1:]
-            train_masks = [fd.mask for fd in train]
-            test_masks = [fd.mask for fd in test]
-            self.holdout_ = f"flight {test[0].flight.source!r} held out"
+            # leave one flight out, every flight in turn (a near-steady flight alone can hide
+            # a transient effect such as added mass)
+            folds = [([j for j in range(len(data)) if j != k], k) for k in range(len(data))]
+            test, test_masks = data, all_masks
+            self.holdout_ = f"leave one flight out ({len(data)} folds)"
         else:
             fd = data[0]
             cut = fd.t[0] + 0.6 * (fd.t[-1] - fd.t[0])
-            train, test = data, data
+            folds = None
+            test, test_masks = data, [fd.t > cut]
             train_masks = [fd.t <= cut]
-            test_masks = [fd.t > cut]
             self.holdout_ = f"time split: last 40 % (t > {cut:.3g} s) held out"
         self._log(f"{len(flights)} flight(s); {self.holdout_}")
         fits, scores = {}, {}
         for name in self.candidate_names:
             tc = time.perf_counter()
-            fr = self._fit(name, train, train_masks)
-            fits[name] = fr
-            if len(data) >= 2:
-                nus = self._refit_nuisance(fr, test)
-                test_fit = FitResult(name, fr.parameters, {}, {}, 0, 0, 0, 0, True, "", nus)
-                res = self._residuals(test_fit, test, test_masks)
-            else:
+            if folds is None:
+                fr = self._fit(name, data, train_masks)
                 res = self._residuals(fr, test, test_masks)
-            self._pred = getattr(self, "_pred", {})
+            else:
+                fr = self._fit(name, data, all_masks)          # all data: BIC and estimate
+                res = [None] * len(data)
+                for tr_idx, k in folds:
+                    ft = self._fit(name, [data[j] for j in tr_idx], [all_masks[j] for j in tr_idx],
+                                   init=(fr.parameters, [fr.nuisance[j] for j in tr_idx]))
+                    nus = self._refit_nuisance(ft, [data[k]])
+                    held = FitResult(name, ft.parameters, {}, {}, 0, 0, 0, 0, True, "", nus)
+                    res[k] = self._residuals(held, [data[k]], [all_masks[k]])[0]
+            fits[name] = fr
             self._pred[name] = (res, test, test_masks)
             chi2_ho = float(sum(np.sum((r[m] / fd.sigma[c]) ** 2) for rr, fd, m in
                                 zip(res, test, test_masks) for c, r in rr.items()))
@@ -471,9 +528,7 @@ class Discovery:
         self.baseline_ = fits["none"]
         self.candidates_ = fits
         self.scores_ = scores
-        # final estimate on all data for the selected model
-        all_masks = [np.ones(len(fd.t), bool) for fd in data]
-        self.final_ = self._fit(self.effect_, data, all_masks) if len(data) >= 2 else fits[self.effect_]
+        self.final_ = fits[self.effect_]
         self.gap_before_ = scores["none"]["gap"]
         self.gap_after_ = scores[self.effect_]["gap"]
         self.noise_floor_ = self._gap([{c: np.full(len(fd.t), fd.sigma[c]) for c in fd.channels}
@@ -481,11 +536,11 @@ class Discovery:
         # against the clean signal, when the flights carry it (generated data)
         self.truth_gap_ = None
         if all(getattr(fd.flight, "truth", None) for fd in test):
-            tg = {}
-            for name in ("none", self.effect_):
-                sc = scores[name]
-                tg[name] = sc.get("truth_gap")
-            self.truth_gap_ = {"before": tg["none"], "after": tg[self.effect_]}
+            self.truth_gap_ = {"before": scores["none"].get("truth_gap"),
+                               "after": scores[self.effect_].get("truth_gap")}
+        train = data
+        if folds is not None:
+            train_masks = all_masks
         self.localisation_ = self._localise(fits["none"], train, train_masks)
         p = {k: v for k, v in self.final_.parameters.items() if k in PARAM_NAMES}
         self.params_ = self.base.replace(**p, cd0=self.final_.parameters["cd0"])
@@ -846,15 +901,26 @@ class Discovery:
             "localisation": self.localisation_, "elapsed_s": self.elapsed_,
         }
 
-    def plot(self, fig=None):
-        """Before/after overlay on the held-out data: measured, baseline, augmented."""
+    def plot(self, fig=None, flight: int = 0):
+        """Before/after overlay on held-out data: measured, baseline, augmented.
+
+        Parameters
+        ----------
+        fig : matplotlib Figure, optional
+            With one axis per channel; default a new figure.
+        flight : int, optional
+            Which flight to show (transient data; each is predicted while it
+            is held out).  Steady data show every row.
+        """
         import matplotlib.pyplot as plt
 
         if self._steady:
             return self._plot_steady(fig)
         res_b, test, masks = self._pred["none"]
         res_a, _, _ = self._pred[self.effect_]
-        fd, rb, ra, m = test[0], res_b[0], res_a[0], masks[0]
+        if not -len(test) <= flight < len(test):
+            raise ValueError(f"flight={flight} is out of range: there are {len(test)} flights")
+        fd, rb, ra, m = test[flight], res_b[flight], res_a[flight], masks[flight]
         chans = list(fd.channels)
         if fig is None:
             fig, axes = plt.subplots(len(chans), 1, figsize=(9, 2.3 * len(chans)), sharex=True)
@@ -874,8 +940,9 @@ class Discovery:
         axes[0].legend(fontsize=8)
         axes[-1].set_xlabel("time t (s)")
         gb, ga = self.gap_before_["all"], self.gap_after_["all"]
-        fig.suptitle(f"{self.base.name}: held-out data ({self.holdout_}); effect: {self.effect_}; "
-                     f"gap {gb:.4f} -> {ga:.4f}")
+        fig.suptitle(f"{self.base.name}, {fd.flight.source} predicted while held out "
+                     f"({self.holdout_})\neffect: {self.effect_}; held-out gap, all flights: "
+                     f"{gb:.4f} -> {ga:.4f}", fontsize=10)
         fig.tight_layout()
         return fig
 

@@ -30,9 +30,11 @@ def discover(effect, **kw):
     return _CACHE[key]
 
 
+@pytest.mark.parametrize("seed", [0, 30])
 @pytest.mark.parametrize("effect", list(CANDIDATES))
-def test_names_the_hidden_effect_and_shrinks_the_gap(effect):
-    d = discover(effect)
+def test_names_the_hidden_effect_and_shrinks_the_gap(effect, seed):
+    """Every candidate (and none) over two noise seeds, 1 % noise, default sizes."""
+    d = discover(effect, seed=seed)
     r = d.report()
     assert r["effect"] == effect, r["verdict"]
     g = r["gap_vs_truth"]
@@ -69,6 +71,26 @@ def test_augmented_plant_trims_and_linearises():
     tr = trim(d.params_)
     assert tr.residual < 1e-9
     assert np.all(np.linalg.eigvals(linearize(tr).A).real < 0)
+
+
+def test_added_mass_found_although_the_last_flight_starts_near_trim():
+    """Leave-one-flight-out: the third flight starts near trim and alone shows little of a
+    heave-dynamics effect; 2 % noise without theta_dot (the case a single held-out flight
+    missed)."""
+    d = Discovery("norberg").fit(flights("added_mass", seed=270, noise=0.02,
+                                         drop=("theta_dot",)))
+    assert d.effect_ == "added_mass", d.verdict_
+    assert d.holdout_ == "leave one flight out (3 folds)"
+
+
+def test_plot_flight_argument():
+    d = discover("updraft")
+    import matplotlib
+    matplotlib.use("Agg")
+    fig = d.plot(flight=2)
+    assert "seed=2" in fig._suptitle.get_text()
+    with pytest.raises(ValueError, match="flight=5 is out of range"):
+        d.plot(flight=5)
 
 
 def test_localisation_points_at_the_heave_equation_for_updraft():
