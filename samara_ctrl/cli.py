@@ -245,7 +245,7 @@ def _sigma(text):
 def cmd_discover(args):
     from samara_ctrl.discovery import Discovery
     from samara_ctrl.flightdata import read_data_csv
-    for path in (args.json, args.plot):
+    for path in (args.json, args.plot, args.plot_residuals):
         if path:
             _check_writable(path)
     flights = [fl for p in args.data for fl in read_data_csv(p)]
@@ -276,6 +276,11 @@ def cmd_discover(args):
         matplotlib.use("Agg")
         d.plot().savefig(args.plot, dpi=100)
         print(f"  wrote {args.plot}")
+    if args.plot_residuals:
+        import matplotlib
+        matplotlib.use("Agg")
+        d.plot_localisation().savefig(args.plot_residuals, dpi=100)
+        print(f"  wrote {args.plot_residuals}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -346,6 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "theta=0.01,phi_dot=0.02,v0=0.03 (default: unknown, estimated)")
     sp.add_argument("--json", metavar="OUT", help="write the result as JSON")
     sp.add_argument("--plot", metavar="OUT.png", help="before/after overlay on held-out data")
+    sp.add_argument("--plot-residuals", metavar="OUT.png",
+                    help="localisation: the baseline residual / noise per channel and phase")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_discover)
     return parser

@@ -849,6 +849,7 @@ class Discovery:
 
     def _localise(self, fit, data, masks):
         res = self._residuals(fit, data, masks)
+        self._loc_res = (res, data, masks)
         chan = {}
         for rr, fd, m in zip(res, data, masks):
             for c, r in rr.items():
@@ -975,5 +976,46 @@ class Discovery:
         gb, ga = self.gap_before_["all"], self.gap_after_["all"]
         fig.suptitle(f"steady data ({self.holdout_}); effect: {self.effect_}; "
                      f"gap {gb:.4f} -> {ga:.4f} (RMS relative error)")
+        fig.tight_layout()
+        return fig
+
+    def plot_localisation(self, fig=None):
+        """Where the recalibrated baseline misses: residual / noise RMS against time.
+
+        One panel per channel, every flight overlaid, the three phases shaded and the
+        +-1 noise band drawn; the legend gives each channel's RMS ratio and the title the
+        worst equation of motion.  Steady data: the baseline bars of :meth:`plot`.
+        """
+        import matplotlib.pyplot as plt
+
+        if self._steady:
+            return self._plot_steady(fig)
+        res, data, masks = self._loc_res
+        chans = list(dict.fromkeys(c for rr in res for c in rr))
+        if fig is None:
+            fig, _ = plt.subplots(len(chans), 1, figsize=(9, 2.2 * len(chans)), sharex=True)
+        axes = np.atleast_1d(np.asarray(fig.axes))
+        loc = self.localisation_
+        shades = ("tab:orange", "tab:green", "tab:purple")
+        for ax, c in zip(axes, chans):
+            for rr, fd in zip(res, data):
+                if c in rr:
+                    ax.plot(fd.t - fd.t[0], rr[c] / fd.sigma[c], lw=0.8,
+                            label=fd.flight.source.rsplit("/", 1)[-1])
+            t_end = max(fd.t[-1] - fd.t[0] for fd in data)
+            for (label, a, b), col in zip(_PHASES, shades):
+                ax.axvspan(a, min(b, t_end), color=col, alpha=0.07)
+            ax.axhspan(-1, 1, color="0.5", alpha=0.15)
+            ax.set_ylabel(f"{c}\nresidual / noise")
+            ax.set_title(f"{c}: RMS {loc['channels'][c]:.2f} x noise", fontsize=9, loc="left")
+            ax.grid(True, alpha=0.3)
+        for (label, a, b), col in zip(_PHASES, shades):
+            axes[0].text(a + 0.01, 0.92, label, transform=axes[0].get_xaxis_transform(),
+                         fontsize=8, color=col, va="top")
+        axes[0].legend(fontsize=7, loc="lower right")
+        axes[-1].set_xlabel("time since the first sample (s)")
+        fig.suptitle(f"{self.base.name}: baseline (f, C_D0 refit) residual; worst: channel "
+                     f"{loc['worst_channel']}, phase '{loc['worst_phase']}', equation "
+                     f"{loc['worst_equation']}", fontsize=10)
         fig.tight_layout()
         return fig

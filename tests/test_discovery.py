@@ -93,6 +93,14 @@ def test_plot_flight_argument():
         d.plot(flight=5)
 
 
+def test_augmented_plant_runs_in_the_controllers():
+    """The discovered plant (seed drag added) goes straight into the LQR heave loop."""
+    from samara_ctrl.scenarios import run_scenario
+    d = discover("seed_drag")
+    out = run_scenario(d.params_, "heave-step", "lqr")
+    assert out["metrics"]["criteria_hold"] and out["metrics"]["settled"]
+
+
 def test_localisation_points_at_the_heave_equation_for_updraft():
     loc = discover("updraft").localisation_
     assert loc["worst_equation"] == "heave" and loc["channels"]["v0"] > 5
@@ -115,10 +123,11 @@ def test_cli_discover(tmp_path, capsys):
     before = [open(p, "rb").read() for p in paths]
     out = tmp_path / "d.json"
     rc = main(["discover", "--specimen", "norberg", *paths, "--json", str(out), "--quiet",
-               "--plot", str(tmp_path / "d.png")])
+               "--plot", str(tmp_path / "d.png"), "--plot-residuals", str(tmp_path / "r.png")])
     assert rc == 0
     r = json.loads(out.read_text())
     assert r["effect"] == "updraft" and (tmp_path / "d.png").stat().st_size > 10_000
+    assert (tmp_path / "r.png").stat().st_size > 10_000
     assert [open(p, "rb").read() for p in paths] == before
     assert "effect: updraft" in capsys.readouterr().out
 
