@@ -34,19 +34,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from samara_ctrl.discovery import Discovery  # noqa: E402
-from samara_ctrl.fitting import experimental_steady  # noqa: E402
-from samara_ctrl.flightdata import Flight  # noqa: E402
+from samara_ctrl.fitting import experimental_rows  # noqa: E402
 from samara_ctrl.plant import CATALOGUE  # noqa: E402
-
-
-def table2_rows():
-    """One steady row per specimen: Table 2's experimental values in SI units."""
-    rows = []
-    for name in CATALOGUE:
-        theta, phi_dot, v0 = experimental_steady(name)
-        rows.append(Flight(t=None, channels={"theta": theta, "phi_dot": phi_dot, "v0": v0},
-                           source=f"table2:{name}"))
-    return rows, list(CATALOGUE)
 
 
 def main(argv=None):
@@ -55,7 +44,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     out = Path(args.out)
 
-    rows, specs = table2_rows()
+    specs = list(CATALOGUE)
+    rows = experimental_rows(specs)                # one steady row per specimen, SI units
     d = Discovery(specs[0]).fit(rows, specimens=specs)
     rep = d.report()
 

@@ -520,17 +520,7 @@ class Discovery:
                 scores[name]["truth_gap"] = self._gap(tres, test, test_masks)
             self._log(f"  {name:12s} chi2 {fr.chi2:10.1f}  held-out chi2 {chi2_ho:10.1f}  "
                       f"({time.perf_counter() - tc:.1f} s)")
-        b = scores["none"]
-        for name, s in scores.items():
-            s["delta_bic"] = s["bic"] - b["bic"]
-            s["holdout_improvement"] = 1.0 - s["holdout_chi2"] / b["holdout_chi2"]
-        self._select(scores)
-        self.baseline_ = fits["none"]
-        self.candidates_ = fits
-        self.scores_ = scores
-        self.final_ = fits[self.effect_]
-        self.gap_before_ = scores["none"]["gap"]
-        self.gap_after_ = scores[self.effect_]["gap"]
+        self._conclude(scores, fits)
         self.noise_floor_ = self._gap([{c: np.full(len(fd.t), fd.sigma[c]) for c in fd.channels}
                                        for fd in test], test, test_masks)
         # against the clean signal, when the flights carry it (generated data)
@@ -690,21 +680,7 @@ class Discovery:
                 scores[name]["truth_gap"] = self._steady_gap(tru)
             self._log(f"  {name:12s} RSS {fits[name].chi2:10.4g}  held-out {chi2_ho:10.4g}  "
                       f"({time.perf_counter() - tc:.1f} s)")
-        b = scores["none"]
-        for nm, sc in scores.items():
-            if sc["identifiable"]:
-                sc["delta_bic"] = sc["bic"] - b["bic"]
-                sc["holdout_improvement"] = (1.0 - sc["holdout_chi2"] / b["holdout_chi2"]
-                                             if b["holdout_chi2"] > 0 else 0.0)
-            else:
-                sc["delta_bic"] = sc["holdout_improvement"] = None
-        self._select(scores)
-        self.baseline_ = fits["none"]
-        self.candidates_ = fits
-        self.scores_ = scores
-        self.final_ = fits[self.effect_]
-        self.gap_before_ = scores["none"]["gap"]
-        self.gap_after_ = scores[self.effect_]["gap"]
+        self._conclude(scores, fits)
         rss = self.final_.chi2
         if prob.known_sigma:
             from samara_ctrl.discovery_steady import STEADY_CHANNELS
@@ -767,6 +743,24 @@ class Discovery:
                 "phases": {"first transient": None, "settling": None, "steady state": allv},
                 "equations": equations, "worst_channel": max(channels, key=channels.get),
                 "worst_phase": "steady state", "worst_equation": worst}
+
+    def _conclude(self, scores, fits):
+        """Scores against the baseline, the selection, and the fitted results."""
+        b = scores["none"]
+        for sc in scores.values():
+            if sc.get("identifiable", True):
+                sc["delta_bic"] = sc["bic"] - b["bic"]
+                sc["holdout_improvement"] = (1.0 - sc["holdout_chi2"] / b["holdout_chi2"]
+                                             if b["holdout_chi2"] > 0 else 0.0)
+            else:
+                sc["delta_bic"] = sc["holdout_improvement"] = None
+        self._select(scores)
+        self.baseline_ = fits["none"]
+        self.candidates_ = fits
+        self.scores_ = scores
+        self.final_ = fits[self.effect_]
+        self.gap_before_ = scores["none"]["gap"]
+        self.gap_after_ = scores[self.effect_]["gap"]
 
     def _select(self, scores):
         rule = SELECTION_RULE

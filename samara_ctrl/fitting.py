@@ -60,8 +60,8 @@ from .plant import (CATALOGUE, SamaraParams, SpecimenError, TrimError, TrimResul
                     specimen_info, trim)
 
 __all__ = ["FIT_NAMES", "CHANNELS", "PSI_BOUND", "SteadyFit", "fit_steady", "fit_catalogue",
-           "relative_residuals", "steady_objective", "experimental_steady", "paper_steady",
-           "paper_objective"]
+           "relative_residuals", "steady_objective", "experimental_steady", "experimental_rows",
+           "paper_steady", "paper_objective"]
 
 #: Parameters :func:`fit_steady` can fit.
 FIT_NAMES = ("f", "cd0", "psi")
@@ -123,6 +123,30 @@ def experimental_steady(name) -> tuple[float, float, float]:
     t2 = specimen_info(name)["table2"]
     return (math.radians(t2["theta_exp_deg"]), 2 * math.pi * t2["phi_dot_exp_rev_s"],
             float(t2["v0_exp"]))
+
+
+def experimental_rows(names=None) -> list:
+    """Table 2's experimental steady states as steady rows for the discrepancy workflow.
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Catalogue specimens (default all of :data:`samara_ctrl.plant.CATALOGUE`).
+
+    Returns
+    -------
+    list of Flight
+        One steady :class:`~samara_ctrl.flightdata.Flight` per specimen (SI
+        ``theta``, ``phi_dot``, ``v0``; ``source`` ``"table2:<name>"``), in
+        order; pass ``specimens=names`` to :meth:`Discovery.fit`.
+    """
+    from .flightdata import Flight
+    rows = []
+    for name in (CATALOGUE if names is None else names):
+        theta, phi_dot, v0 = experimental_steady(name)
+        rows.append(Flight(t=None, channels={"theta": theta, "phi_dot": phi_dot, "v0": v0},
+                           source=f"table2:{name}"))
+    return rows
 
 
 def paper_steady(name, which: str = "table2") -> tuple[float, float, float]:

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from samara_ctrl.cli import main
 from samara_ctrl.discovery import CANDIDATES, Discovery
 from samara_ctrl.discovery_steady import SteadyProblem
-from samara_ctrl.fitting import experimental_steady, fit_catalogue
+from samara_ctrl.fitting import experimental_rows, fit_catalogue
 from samara_ctrl.flightdata import (Flight, FlightDataError, generate_flight, generate_steady,
                                     read_data_csv, write_steady_csv)
 from samara_ctrl.plant import CATALOGUE, specimen, trim
@@ -25,12 +25,7 @@ def rows(effect, seed=0, noise=0.01, **kw):
 
 
 def table2():
-    out = []
-    for name in CATALOGUE:
-        th, pd, v = experimental_steady(name)
-        out.append(Flight(t=None, channels={"theta": th, "phi_dot": pd, "v0": v},
-                          source=f"table2:{name}"))
-    return out
+    return experimental_rows()
 
 
 # ---------------------------------------------------------------------------
