@@ -69,7 +69,8 @@ def main(argv=None):
             print(f"   {c['name']:12s} {c['note']}")
             continue
         par = {k: v for k, v in (c["parameters"] or {}).items() if "[" not in k}
-        est = ", ".join(f"{k} = {v:.4g}" for k, v in par.items()) or "-"
+        est = ", ".join(f"{k} = {v:.4g}" if abs(v) > 1e-12 else f"{k} = 0 (bound)"
+                        for k, v in par.items()) or "-"
         print(f"   {c['name']:12s} {est:>22s} {c['delta_bic']:7.2f} "
               f"{100 * c['holdout_improvement']:13.1f}%")
     rule = rep["selection_rule"]

@@ -156,8 +156,9 @@ class Discovery:
     localisation_ : dict
     gap_before_, gap_after_ : dict
         Held-out normalised RMS per channel (and ``all``).
-    params_ : SamaraParams
-        The augmented (or recalibrated baseline) plant parameters.
+    params_ : SamaraParams or dict
+        The augmented (or recalibrated baseline) plant parameters; for steady
+        rows of several specimens a dict of them by specimen name.
     """
 
     def __init__(self, spec, candidates=None, *, progress: bool = False,
@@ -379,7 +380,12 @@ class Discovery:
         names = ["f", "cd0"] + ([extra] if extra else [])
         out = []
         for fd, nv, mask in zip(data, fit.nuisance, masks):
-            X, _ = self._simulate(fd, names, fit.parameters, nv)
+            X, _ = self._simulate(fd, names, fit.parameters, nv, sens=False)
+            if X is None:
+                raise RuntimeError(
+                    f"{fd.flight.source}: the {fit.name!r} model fitted with "
+                    f"{fit.parameters} cannot be simulated over this flight (CVODES failed); "
+                    f"check the flight's units and initial state")
             out.append({c: (X[CHANNELS.index(c)] - y) for c, y in fd.channels.items()})
         return out
 
@@ -622,10 +628,13 @@ class Discovery:
         if G >= 2:
             folds = [np.flatnonzero(prob.groups == g) for g in range(G)]
             self.holdout_ = f"leave one specimen out ({G} specimens)"
-            if not any(prob.mask[f].sum() > 2 for f in folds):
-                raise ValueError(f"steady data: no specimen has more than 2 measured values, so "
-                                 f"its own f and C_D0 fit it exactly and nothing is left to test "
-                                 f"an effect on; measure theta, phi_dot and v0")
+            rich = [g for g, f in enumerate(folds) if prob.mask[f].sum() > 2]
+            if len(rich) < 2:
+                raise ValueError(
+                    f"steady data: {len(rich)} specimen(s) have more than 2 measured values; "
+                    f"a specimen's own f and C_D0 fit 2 values exactly, so a shared effect "
+                    f"parameter needs at least 2 such specimens (one to fit it while another "
+                    f"is held out); measure theta, phi_dot and v0")
         else:
             folds = [np.array([i]) for i in range(n_rows)]
             self.holdout_ = f"leave one row out ({n_rows} rows)"
@@ -729,9 +738,12 @@ class Discovery:
                     for k, c in enumerate(STEADY_CHANNELS) if prob.mask[:, k].any()}
         mean_rel = {c: float(np.nanmean(rel[:, k])) for k, c in enumerate(STEADY_CHANNELS)
                     if prob.mask[:, k].any()}
-        rows = {r.source: {c: (None if not np.isfinite(rel[i, k]) else float(rel[i, k]))
-                           for k, c in enumerate(STEADY_CHANNELS)}
-                for i, r in enumerate(prob.rows)}
+        keys = [r.source for r in prob.rows]
+        if len(set(keys)) < len(keys):              # repeated sources: make the keys unique
+            keys = [f"{src} (row {i})" for i, src in enumerate(keys)]
+        rows = {key: {c: (None if not np.isfinite(rel[i, k]) else float(rel[i, k]))
+                      for k, c in enumerate(STEADY_CHANNELS)}
+                for i, key in enumerate(keys)}
         equations = {eq: max([channels[c] for c in cs if c in channels], default=None)
                      for eq, cs in _EQUATIONS.items()}
         worst = max((e for e in equations if equations[e] is not None), key=lambda e: equations[e])
@@ -805,11 +817,22 @@ class Discovery:
             {"parameter", "value", "residual_rms", "at_bound", "f", "cd0"}}}``;
             residuals are RMS relative errors.  Candidates with no steady
             effect are left out.
+
+        Raises
+        ------
+        ValueError
+            If a specimen has fewer than 3 measured values (then f, C_D0 and
+            the effect parameter are not determined by its rows).
         """
         prob = self._steady_problem(list(rows), specimens, None)
         out = {}
         for g, sp in enumerate(prob.specs):
             sel = np.flatnonzero(prob.groups == g)
+            n_val = int(prob.mask[sel].sum())
+            if n_val < 3:
+                raise ValueError(f"specimen {sp.name!r}: {n_val} measured value(s) cannot "
+                                 f"determine f, C_D0 and an effect parameter; give theta, "
+                                 f"phi_dot and v0")
             res = {}
             for name in self.candidate_names:
                 extra = self._extra(name)
@@ -951,8 +974,8 @@ class Discovery:
         if fig is None:
             fig, _ = plt.subplots(len(chans), 1, figsize=(9, 2.4 * len(chans)), sharex=True)
         axes = np.atleast_1d(np.asarray(fig.axes))
-        labels = [r.source.rsplit("/", 1)[-1] + f"\npsi {math.degrees(ps):.1f} deg"
-                  for r, ps in zip(prob.rows, prob.psi)]
+        labels = [f"{i}: " + r.source.rsplit("/", 1)[-1] + f"\npsi {math.degrees(ps):.1f} deg"
+                  for i, (r, ps) in enumerate(zip(prob.rows, prob.psi))]
         xs = np.arange(len(prob.rows))
         for ax, c in zip(axes, chans):
             k = STEADY_CHANNELS.index(c)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 
 import casadi as ca
 import numpy as np
@@ -49,6 +50,9 @@ __all__ = ["SteadyProblem", "STEADY_CHANNELS"]
 STEADY_CHANNELS = ("theta", "phi_dot", "v0")
 _STATE_INDEX = {"theta": 0, "phi_dot": 2, "v0": 3}
 _FAIL = 1e3
+#: Smallest |measured value| (SI) that a relative residual divides by: 0.1 deg,
+#: 0.1 rad/s, 1 mm/s.
+_MIN_ABS = {"theta": math.radians(0.1), "phi_dot": 0.1, "v0": 1e-3}
 
 
 @functools.lru_cache(maxsize=8)
@@ -98,6 +102,11 @@ class SteadyProblem:
         self.psi = np.zeros(n)
         for i, r in enumerate(self.rows):
             for c, v in r.channels.items():
+                if not abs(v) > _MIN_ABS[c]:
+                    raise ValueError(
+                        f"{r.source}: measured {c} = {v!r} is too close to 0 for a relative "
+                        f"error (|{c}| must exceed {_MIN_ABS[c]:g} SI); an autorotating samara "
+                        f"cones, spins and sinks")
                 self.y[i, STEADY_CHANNELS.index(c)] = v
             self.psi[i] = r.inputs.get("psi", 0.0)
         cd0s = {r.inputs["cd0"] for r in self.rows if "cd0" in r.inputs}
@@ -114,7 +123,8 @@ class SteadyProblem:
                 raise ValueError(f"unknown sigma channel(s) {unknown}; steady channels are "
                                  f"{list(STEADY_CHANNELS)}")
             for c, s in sigma.items():
-                if not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
+                if isinstance(s, bool) or not isinstance(s, numbers.Real) \
+                        or not (math.isfinite(s) and s > 0):
                     raise ValueError(f"sigma[{c!r}] must be a positive relative noise level, "
                                      f"got {s!r}")
             missing = [c for c in STEADY_CHANNELS if self.mask[:, STEADY_CHANNELS.index(c)].any()

@@ -992,7 +992,8 @@ def generate_steady(spec, effect: str = "none", size=None, *, psi=(0.0,), noise:
     spec : str or SamaraParams
         Specimen with neutral effect parameters.
     effect, size
-        As in :func:`generate_flight`.  ``added_mass`` has no steady
+        As in :func:`generate_flight` (a ``seed_drag`` size is turned into
+        ``cds`` once, at the ``psi = 0`` trim).  ``added_mass`` has no steady
         signature (an equilibrium does not accelerate); it is accepted, and
         the rows then equal the effect-free ones.
     psi : sequence of float, optional
@@ -1031,8 +1032,10 @@ def generate_steady(spec, effect: str = "none", size=None, *, psi=(0.0,), noise:
     cd0 = p.cd0 if cd0 is None else float(cd0)
     rng = np.random.default_rng(seed)
     rows = []
+    # one physical effect for every row: a seed_drag size is converted to C_d S at the
+    # psi = 0 trim sink speed, not row by row
+    extra = effect_parameters(p, effect, size, psi=0.0, cd0=cd0)
     for k, ps in enumerate(psi):
-        extra = effect_parameters(p, effect, size, psi=float(ps), cd0=cd0)
         w = extra.get("w", 0.0)
         pe = p.replace(**{a: b for a, b in extra.items() if a != "w"})
         tr = trim(pe, float(ps), cd0, w)

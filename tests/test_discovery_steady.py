@@ -67,7 +67,7 @@ def test_added_mass_has_no_steady_signature():
 # ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("effect", ["none", "lev_lift", "roll_offset", "updraft"])
+@pytest.mark.parametrize("effect", ["none", "lev_lift", "roll_offset", "seed_drag", "updraft"])
 def test_steady_names_the_hidden_effect(effect, seed):
     d = Discovery("norberg").fit(rows(effect, seed=seed))
     named = [d.effect_] + d.indistinguishable_
@@ -75,18 +75,60 @@ def test_steady_names_the_hidden_effect(effect, seed):
     if effect == "none":
         assert d.effect_ == "none"
     else:
+        # five equilibria carry less than three transients: at the default sizes the steady
+        # signature (truth gap before) of roll_offset and seed_drag is only ~3.5x the 1 %
+        # noise, so the bar here is a 4x shrink (measured 4.5-26x), not the transient 5x
         g = d.report()["gap_vs_truth"]
-        assert g["before"]["all"] / g["after"]["all"] >= 5.0
+        assert g["before"]["all"] / g["after"]["all"] >= 4.0
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_seed_drag_and_lev_lift_are_reported_indistinguishable_at_equilibrium(seed):
-    """At fixed tip-speed ratio both a seed drag (∝ v0²) and a lift gain (∝ phi_dot²) scale
-    with phi_dot², and C_D0 is refitted: steady data cannot tell them apart, and the
-    workflow must say so instead of silently picking one."""
-    d = Discovery("norberg").fit(rows("seed_drag", seed=seed))
-    assert {d.effect_, *d.indistinguishable_} >= {"seed_drag", "lev_lift"}
+def test_repeated_rows_at_one_psi_cannot_tell_the_effects_apart(seed):
+    """Rows at one psi only pin the mean (theta, phi_dot, v0): f, C_D0 and any one effect
+    parameter fit those 3 values exactly, so every identifiable candidate explains them
+    equally, and the workflow must say so instead of silently picking one."""
+    data = generate_steady("norberg", "seed_drag", psi=[0.0] * 5, seed=seed)
+    d = Discovery("norberg").fit(data)
+    assert {d.effect_, *d.indistinguishable_} == {"lev_lift", "roll_offset", "seed_drag",
+                                                   "updraft"}
     assert "cannot be told apart" in d.verdict_
+
+
+def test_generated_steady_rows_share_one_effect():
+    """One physical seed drag for all rows (converted at the psi = 0 trim)."""
+    data = rows("seed_drag")
+    assert len({r.metadata["parameters"]["cds"] for r in data}) == 1
+    d = Discovery("norberg", candidates=["seed_drag"]).fit(
+        generate_steady("norberg", "seed_drag", psi=PSI, noise=0.0))
+    assert d.final_.parameters["cds"] == pytest.approx(data[0].metadata["parameters"]["cds"],
+                                                       rel=1e-6)
+
+
+def test_near_zero_measurement_and_numpy_sigma():
+    r = rows("none")
+    bad = [Flight(t=None, channels={**r[0].channels, "theta": 0.0}, source="z.csv:2")] + r[1:]
+    with pytest.raises(ValueError, match=r"z.csv:2: measured theta = 0.0 is too close to 0"):
+        Discovery("norberg").fit(bad)
+    d = Discovery("norberg", candidates=["none"]).fit(
+        r, sigma={"theta": np.float32(0.01), "phi_dot": np.float64(0.01), "v0": 0.01})
+    assert d.noise_floor_["theta"] == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="positive relative noise"):
+        Discovery("norberg").fit(r, sigma={"theta": True, "phi_dot": 0.01, "v0": 0.01})
+
+
+def test_duplicate_sources_keep_every_row_in_the_localisation():
+    d = Discovery("norberg", candidates=["none"]).fit(rows("none") + rows("none", seed=5))
+    assert len(d.localisation_["rows"]) == 2 * len(PSI)
+
+
+def test_shared_parameter_needs_two_informative_specimens():
+    full = experimental_rows(["norberg"])
+    thin = [Flight(t=None, channels={"theta": r.channels["theta"], "v0": r.channels["v0"]},
+                   source=r.source) for r in experimental_rows(["samara-1", "samara-2"])]
+    with pytest.raises(ValueError, match="needs at least 2 such specimens"):
+        Discovery("norberg").fit(full + thin, specimens=["norberg", "samara-1", "samara-2"])
+    with pytest.raises(ValueError, match="cannot determine f, C_D0 and an effect"):
+        Discovery("norberg").required_effect(thin, specimens=["samara-1", "samara-2"])
 
 
 def test_steady_estimate_uncertainty_and_plant():
@@ -259,7 +301,7 @@ def test_bad_steady_arguments():
         d.fit(bad)
     one = [Flight(t=None, channels={"v0": x.channels["v0"]}, source=f"s{k}")
            for k, x in enumerate(table2())]
-    with pytest.raises(ValueError, match="no specimen has more than 2 measured values"):
+    with pytest.raises(ValueError, match="needs at least 2 such specimens"):
         d.fit(one, specimens=list(CATALOGUE))
 
 
