@@ -54,6 +54,8 @@ CANDIDATES = {"none": None, "lev_lift": "k_lev", "roll_offset": "psi0", "seed_dr
 SELECTION_RULE = {"delta_bic_max": -10.0, "holdout_improvement_min": 0.25,
                   "indistinguishable_within": 0.10, "indistinguishable_bic": 6.0}
 _UP_NAMES = tuple(INPUTS) + tuple(PARAM_NAMES)
+#: Optimiser scale of each fitted initial-state offset (rad, rad/s, rad/s, m/s).
+_X0_SCALE = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
 _PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state", 1.0, np.inf))
 _EQUATIONS = {"pitch": ("theta", "theta_dot"), "yaw": ("phi_dot", "phi"), "heave": ("v0", "z")}
 
@@ -280,7 +282,7 @@ class Discovery:
                 lb.append([-np.inf])
                 ub.append([np.inf])
         z0, lb, ub = np.concatenate(z0), np.concatenate(lb), np.concatenate(ub)
-        nuis_scale = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
+        nuis_scale = _X0_SCALE
         if init is not None:
             vals0, nus0 = init
             z0[:ng] = np.array([vals0[n] for n in names]) / g_scale
@@ -398,7 +400,7 @@ class Discovery:
             if not fd.nuisance:
                 nus.append([])
                 continue
-            sc = np.array([{0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}[i] for i in fd.nuisance])
+            sc = np.array([_X0_SCALE[i] for i in fd.nuisance])
             n_res = sum(len(y) for y in fd.channels.values())
             cache = {}
 

@@ -191,21 +191,16 @@ class SteadyProblem:
         except TrimError:
             return None, None
         A, Bu, Bp = (np.asarray(m) for m in _steady_jac(self.n_nodes, n)(bt.x, U, P))
-        Y = bt.x[[0, 2, 3]].T
-        dY = np.zeros((n, 3, len(names)))
-        for k in range(n):
-            Ak = A[:, 4 * k:4 * k + 4]
-            rhs = np.zeros((4, len(names)))
-            for sel, j, kind, idx in cols:
-                if sel[k]:
-                    rhs[:, j] = (Bu if kind == "u" else Bp)[:, 3 * k + idx if kind == "u"
-                                                             else len(PARAM_NAMES) * k + idx]
-            try:
-                dx = -np.linalg.solve(Ak, rhs)
-            except np.linalg.LinAlgError:
-                return None, None
-            dY[k] = dx[[0, 2, 3]]
-        return Y, dY
+        # mapped outputs are column blocks per row: (4, w n) -> (n, 4, w)
+        A, Bu, Bp = (m.reshape(4, n, -1).transpose(1, 0, 2) for m in (A, Bu, Bp))
+        rhs = np.zeros((n, 4, len(names)))
+        for sel, j, kind, idx in cols:
+            rhs[sel, :, j] = (Bu if kind == "u" else Bp)[sel, :, idx]
+        try:
+            dx = -np.linalg.solve(A, rhs)                  # implicit function theorem
+        except np.linalg.LinAlgError:
+            return None, None
+        return bt.x[[0, 2, 3]].T, dx[:, [0, 2, 3], :]
 
     def residual(self, names, values, rows):
         """Stacked residuals ``(model - y) / (|y| sigma)`` over measured entries, and Jacobian."""
