@@ -3,7 +3,8 @@
 * :mod:`.actuators` - flap servo, drag actuator, the controlled plant;
 * :mod:`.reachability` - steady input-to-output maps and reachable references;
 * :mod:`.lqr` - discrete LQR with integral action (pitch, heave, MIMO);
-* :mod:`.mpc` - nonlinear MPC with CasADi (IPOPT and a fast SQP option).
+* :mod:`.mpc` - nonlinear MPC with CasADi (IPOPT and a fast SQP option);
+* :mod:`.codegen` - the compiled-code cache (private folder, verified artefacts).
 """
 
 from .actuators import CL_INPUTS, CL_STATES, ControlledPlant, DragActuator, FlapServo, controlled_plant

@@ -63,19 +63,15 @@ in ``fallback_log``.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import subprocess
-import tempfile
 import time
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from . import codegen
 from .actuators import CL_STATES, expr
 from .lqr import _CHANNELS, DEFAULT_SCALES
 from .reachability import LOOPS, reference_trim, target_trim
@@ -124,7 +120,7 @@ _MOVE_TOL = 1e-6
 # the prediction model: one sample interval, built once per plant
 # ----------------------------------------------------------------------
 _STAGE_CACHE: dict = {}
-_COMPILED_CACHE: dict = {}
+_SOURCE_CACHE: dict = {}
 
 
 def stage_function(cplant, dt: float, substeps: int = 2) -> ca.Function:
@@ -161,72 +157,32 @@ def _stage_jacobian(F):
     return ca.Function("mpc_step_AB", [x, u], [ca.jacobian(xn, x), ca.jacobian(xn, u)])
 
 
-def _cache_dir() -> Path:
-    env = os.environ.get("SAMARA_CTRL_CACHE")
-    if env:
-        base = Path(env)
-    else:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "samara_ctrl"
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    for d in (base / "mpc", Path(tempfile.gettempdir()) / f"samara_ctrl_mpc_{uid}"):
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            if os.access(d, os.W_OK):
-                return d
-        except OSError:
-            continue
-    raise OSError("no writable cache directory for the compiled MPC model")
-
-
 def compiled_stage_function(F: ca.Function, cflags: str = "-O1") -> ca.Function:
     """``F`` and its Jacobian generated as C, compiled once, loaded as an external.
 
-    The shared library is cached on disk (``$SAMARA_CTRL_CACHE``, else
-    ``~/.cache/samara_ctrl/mpc``) under a hash of its source, flags, compiler
-    and CasADi version, so the compiler (``$CC``, default ``gcc``) runs once
-    per model and machine (about 10 s at ``-O1``).  The Jacobian's own
+    The shared library lives in the verified compiled-code cache of
+    :mod:`samara_ctrl.controllers.codegen` (a private folder; each artefact
+    keyed by a hash of its source, compiler command line, flags, CasADi
+    version and platform, and checked against its build record before it is
+    loaded), so the compiler (``$CC``, a command line, default ``gcc``) runs
+    once per model and machine (about 10 s at ``-O1``).  The Jacobian's own
     derivative is declared structurally zero: a Lagrangian Hessian taken by
     AD through this function keeps only the cost's curvature, i.e. it is
     the Gauss-Newton Hessian (used by ``"fatrop"``; ``"rti"``/``"sqp"``
-    pass that Hessian explicitly).  Without a working compiler the SX
-    function is returned, with a warning: same numbers, slower.
+    pass that Hessian explicitly).  Without a working compiler or a private
+    cache folder the SX function is returned, with one warning: same
+    numbers, slower.
     """
-    cc = os.environ.get("CC", "gcc")
-    key = (F.serialize(), cflags, cc)
-    if key in _COMPILED_CACHE:
-        return _COMPILED_CACHE[key]
-    name = F.name()
-    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    cg.add(F)
-    J = F.jacobian()
-    cg.add(J)
-    JJ = J.jacobian()
-    ins = [ca.SX.sym(JJ.name_in(i), JJ.sparsity_in(i)) for i in range(JJ.n_in())]
-    outs = [ca.SX(JJ.size1_out(i), JJ.size2_out(i)) for i in range(JJ.n_out())]
-    cg.add(ca.Function(JJ.name(), ins, outs, JJ.name_in(), JJ.name_out()))
-    src = cg.dump()
-    digest = hashlib.sha256("\0".join([src, cflags, cc, ca.__version__]).encode()).hexdigest()[:20]
-    try:
-        d = _cache_dir()
-        lib = d / f"{name}_{digest}.so"
-        if not lib.exists():
-            tag = f"{digest}_{os.getpid()}"
-            csrc, tmp = d / f"{name}_{tag}.c", d / f"{name}_{tag}.so"
-            csrc.write_text(src)
-            try:
-                subprocess.run([cc, "-shared", "-fPIC", *cflags.split(), str(csrc), "-o", str(tmp),
-                                "-lm"], check=True, capture_output=True, timeout=900)
-                os.replace(tmp, lib)              # atomic: concurrent builders are safe
-            finally:
-                csrc.unlink(missing_ok=True)
-                tmp.unlink(missing_ok=True)
-        ext = ca.external(name, str(lib))
-    except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
-        warnings.warn(f"could not compile the MPC prediction model ({exc}); using CasADi's "
-                      "virtual machine instead (slower)", RuntimeWarning, stacklevel=3)
-        ext = F
-    _COMPILED_CACHE[key] = ext
-    return ext
+    key = F.serialize()
+    if key not in _SOURCE_CACHE:
+        J = F.jacobian()
+        JJ = J.jacobian()
+        ins = [ca.SX.sym(JJ.name_in(i), JJ.sparsity_in(i)) for i in range(JJ.n_in())]
+        outs = [ca.SX(JJ.size1_out(i), JJ.size2_out(i)) for i in range(JJ.n_out())]
+        zero = ca.Function(JJ.name(), ins, outs, JJ.name_in(), JJ.name_out())
+        _SOURCE_CACHE[key] = codegen.generate_source([F, J, zero], F.name())
+    return codegen.compile_source(F.name(), _SOURCE_CACHE[key], F, cflags,
+                                  what="MPC prediction model")
 
 
 class _InjectedFailure(RuntimeError):
