@@ -14,6 +14,8 @@ import sys
 
 import numpy as np
 
+from samara_ctrl.output_files import OutputFileError, atomic_write, check_outputs, save_figure
+
 EXIT_ERROR = 1
 
 
@@ -108,6 +110,8 @@ def cmd_linearize(args):
 
 def cmd_simulate(args):
     from samara_ctrl.plant import simulate, trim
+    outs = check_outputs({"--csv": args.csv, "--plot": args.plot}, [args.specimen],
+                         force=args.force)
     p = _specimen(args.specimen)
     psi = math.radians(args.psi)
     resp = simulate(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
@@ -126,7 +130,7 @@ def cmd_simulate(args):
         print(f"  trim:  theta={tr.theta_deg:.3f} deg, phi_dot={tr.phi_dot_rev_s:.3f} rev/s, "
               f"v0={tr.v0:.4f} m/s")
     if args.csv:
-        with open(args.csv, "w", newline="") as fh:
+        with atomic_write(outs["--csv"], newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(["t", "theta", "theta_dot", "phi_dot", "v0"])
             for i in range(resp.time.size):
@@ -138,7 +142,7 @@ def cmd_simulate(args):
         from samara_ctrl.plots import plot_transient
         fig = plot_transient(resp, labels=["simulation"], trim=tr,
                              title=f"{p.name}: transient from x0={args.x0 or 'rest'}")
-        fig.savefig(args.plot, dpi=120)
+        save_figure(fig, outs["--plot"], dpi=120)
         print(f"  wrote {args.plot}")
 
 
@@ -152,7 +156,7 @@ class _Parser(argparse.ArgumentParser):
 def cmd_report(args):
     from samara_ctrl.report import write_report
     res = write_report(args.specimen, args.out, psi=math.radians(args.psi), cd0=args.cd0,
-                       controller=args.controller)
+                       controller=args.controller, force=args.force)
     for p in res["paths"]:
         print(f"wrote {p}")
     d = res["json"]
@@ -168,9 +172,8 @@ def cmd_report(args):
 
 def cmd_closed_loop(args):
     from samara_ctrl.scenarios import run_scenario
-    for path in (args.json, args.csv, args.plot):
-        if path:
-            _check_writable(path)
+    outs = check_outputs({"--json": args.json, "--csv": args.csv, "--plot": args.plot},
+                         [args.specimen], force=args.force)
     out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,
                        t_end=args.t_end, solver=args.solver)
     m, res = out["metrics"], out["result"]
@@ -188,12 +191,12 @@ def cmd_closed_loop(args):
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
           f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms")
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_write(outs["--json"]) as fh:
             json.dump(m, fh, indent=1)
         print(f"  wrote {args.json}")
     if args.csv:
         r = res.response
-        with open(args.csv, "w", newline="") as fh:
+        with atomic_write(outs["--csv"], newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(["t"] + list(r.state_labels) + list(r.input_labels))
             for i in range(r.time.size):
@@ -211,17 +214,8 @@ def cmd_closed_loop(args):
         fig = plot_closed_loop(runs, controlled_plant(args.specimen),
                                title=f"{m['specimen']}: {m['scenario']}, {m['controller']} "
                                      f"(loop {m['loop']}) - {verdict}")
-        fig.savefig(args.plot, dpi=100)
+        save_figure(fig, outs["--plot"], dpi=100)
         print(f"  wrote {args.plot}")
-
-
-def _check_writable(path):
-    import os
-    d = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(d):
-        raise CLIError(f"{path}: folder {d} does not exist")
-    if os.path.isdir(path):
-        raise CLIError(f"{path}: is a folder, not a file")
 
 
 def _sigma(text):
@@ -245,9 +239,9 @@ def _sigma(text):
 def cmd_discover(args):
     from samara_ctrl.discovery import Discovery
     from samara_ctrl.flightdata import read_data_csv
-    for path in (args.json, args.plot, args.plot_residuals):
-        if path:
-            _check_writable(path)
+    outs = check_outputs({"--json": args.json, "--plot": args.plot,
+                          "--plot-residuals": args.plot_residuals},
+                         [args.specimen, *args.data], force=args.force)
     flights = [fl for p in args.data for fl in read_data_csv(p)]
     kinds = {fl.is_steady for fl in flights}
     if len(kinds) > 1:
@@ -268,19 +262,25 @@ def cmd_discover(args):
     print(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
           f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_write(outs["--json"]) as fh:
             json.dump(r, fh, indent=1)
         print(f"  wrote {args.json}")
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
-        d.plot().savefig(args.plot, dpi=100)
+        save_figure(d.plot(), outs["--plot"], dpi=100)
         print(f"  wrote {args.plot}")
     if args.plot_residuals:
         import matplotlib
         matplotlib.use("Agg")
-        d.plot_localisation().savefig(args.plot_residuals, dpi=100)
+        save_figure(d.plot_localisation(), outs["--plot-residuals"], dpi=100)
         print(f"  wrote {args.plot_residuals}")
+
+
+def _force(sp):
+    sp.add_argument("--force", action="store_true",
+                    help="replace output files that already exist (an output is never allowed "
+                         "to be one of the inputs or another output)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -316,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--t-end", type=_positive, default=3.0, metavar="S", help="final time (s)")
     sp.add_argument("--csv", metavar="OUT", help="write t,theta,theta_dot,phi_dot,v0 (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a four-panel plot")
+    _force(sp)
     sp.set_defaults(func=cmd_simulate)
 
     sp = sub.add_parser("report", help="stability margin report (HTML, Markdown, JSON)")
@@ -324,6 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="folder for report.html, report.md and report.json")
     sp.add_argument("--controller", choices=["lqr"], default=None,
                     help="add a controller section (LQR designs: poles and loop margins)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace report files in DIR even if an earlier report did not write "
+                         "them (without it, only files recorded unchanged in DIR's manifest are "
+                         "replaced)")
     sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser("closed-loop", help="closed-loop scenario (open loop, LQR or MPC)")
@@ -338,6 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
     sp.add_argument("--csv", metavar="OUT", help="write t, states and inputs (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a six-panel plot")
+    _force(sp)
     sp.set_defaults(func=cmd_closed_loop)
 
     sp = sub.add_parser("discover", help="find the effect the model misses in flight data")
@@ -354,6 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot-residuals", metavar="OUT.png",
                     help="localisation: the baseline residual / noise per channel and phase")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _force(sp)
     sp.set_defaults(func=cmd_discover)
     return parser
 
@@ -366,8 +373,8 @@ def main(argv=None) -> int:
     from samara_ctrl.report import ReportError
     try:
         args.func(args)
-    except (SpecimenError, TrimError, SimulationError, ReportError, CLIError, ValueError,
-            TypeError, RuntimeError) as exc:
+    except (SpecimenError, TrimError, SimulationError, ReportError, CLIError, OutputFileError,
+            ValueError, TypeError, RuntimeError) as exc:
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except BrokenPipeError:            # e.g. piped into `head`: nothing left to report to

@@ -23,7 +23,8 @@ def report_dir(tmp_path_factory):
 
 
 def test_three_files_and_json_keys(report_dir):
-    assert sorted(p.name for p in report_dir.iterdir()) == sorted(REPORT_FILES)
+    assert sorted(p.name for p in report_dir.iterdir()) == sorted(
+        [*REPORT_FILES, ".samara-ctrl-manifest.json"])       # the three files + the manifest
     d = json.loads((report_dir / "report.json").read_text())
     for key in ("trim", "A", "eig_A", "eig_A_star", "eig_A_bar", "routh", "criteria",
                 "cd0_bounds", "appendix_check"):
