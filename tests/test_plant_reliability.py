@@ -1,0 +1,161 @@
+"""Reliability of the plant at its edges (issue #15, defects 5, 6 and 8; issue #11).
+
+* Newton trim agrees with the paper's procedure wherever that succeeds,
+  over psi in [-15, 15] deg and small C_D0, and its errors name the psi that
+  was asked for and where the continuation stalled.
+* Every way a specimen file or value can be wrong is a ``SpecimenError``
+  naming the file, the field and the reason.
+* ``simulate`` errors name only what the caller can set.
+"""
+
+import math
+import re
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from samara_ctrl.plant import CATALOGUE, SamaraParams, TrimError, specimen, trim
+from samara_ctrl.plant.trim import RESIDUAL_TOL
+
+NORBERG = specimen("norberg")
+
+
+def assert_agree(p, psi, cd0=None):
+    """Newton equals the paper's trim wherever the paper's procedure succeeds."""
+    try:
+        a = trim(p, psi=psi, cd0=cd0)
+    except TrimError:
+        return False
+    b = trim(p, psi=psi, cd0=cd0, method="newton")
+    assert b.residual <= RESIDUAL_TOL
+    assert np.allclose(a.x, b.x, rtol=1e-8, atol=1e-10), (p, math.degrees(psi), a.x, b.x)
+    return True
+
+
+# --- defect 5: Newton trim over psi and small C_D0 -------------------------------------
+
+# Specimens of a seeded random sample (catalogue specimens with m, R, chord, f
+# scaled by 0.5..1.5, r0 in [0.05, 0.35], rf in [0.7, 1], C_D0 in [0.005, 0.025],
+# |psi| in [1.6, 15] deg) on which fixed 2.5 deg continuation steps stalled
+# although the paper's procedure finds a verified equilibrium.
+STALLED_BEFORE = [
+    # base, mass, radius, chord, f, cd0, r0, rf, psi (rad)
+    ("samara-1", 3.111019386534701e-05, 0.030685950082436488, 0.010182512535171391,
+     0.16596839707686561, 0.006789165491086822, 0.2105734693759213, 0.9570244344354757,
+     0.20961440662190936),
+    ("samara-1", 1.9779436899214836e-05, 0.0367438657483, 0.009475095048273553,
+     0.11147521523619376, 0.016320951676414334, 0.23308964899932344, 0.8327426404081633,
+     0.11204599671516036),
+    ("holden-1", 7.473186453048703e-05, 0.04924774690972127, 0.010931334319863857,
+     0.19257395549127618, 0.016634170066189967, 0.2740747670080556, 0.9818633762401114,
+     0.2600410892059728),
+    ("samara-2", 1.3477606747073052e-05, 0.024560468723795942, 0.007253015146031356,
+     0.18974448355633683, 0.006984326760449815, 0.24274332959371808, 0.9554279337231597,
+     0.1213023859064548),
+    ("samara-1", 1.7021606049355756e-05, 0.03384904338389235, 0.008642666912139281,
+     0.19953575127871115, 0.0187944136833447, 0.2854546683015479, 0.9192333561463819,
+     0.07014284940538508),
+]
+
+
+@pytest.mark.parametrize("case", STALLED_BEFORE, ids=lambda c: f"{c[0]}-psi{math.degrees(c[-1]):.1f}")
+def test_newton_agrees_where_fixed_steps_stalled(case):
+    base, mass, radius, chord, f, cd0, r0, rf, psi = case
+    p = specimen(base).replace(mass=mass, radius=radius, chord=chord, f=f, cd0=cd0, r0=r0, rf=rf)
+    assert assert_agree(p, psi)
+
+
+def test_newton_agrees_on_a_seeded_sample_near_norberg():
+    """Norberg with m, R, f within +-30 %, C_D0 in [0.005, 0.025], |psi| in [1.6, 15] deg."""
+    rng = np.random.default_rng(20230515)
+    agreed = 0
+    for _ in range(50):
+        m, r, f = rng.uniform(0.7, 1.3, 3)
+        p = NORBERG.replace(mass=NORBERG.mass * m, radius=NORBERG.radius * r, f=NORBERG.f * f,
+                            cd0=rng.uniform(0.005, 0.025))
+        psi = math.radians(rng.uniform(1.6, 15.0)) * rng.choice([-1, 1])
+        agreed += assert_agree(p, psi)
+    assert agreed >= 45      # the paper's procedure succeeds on (nearly) all of them
+
+
+@pytest.mark.parametrize("name", CATALOGUE)
+@pytest.mark.parametrize("cd0", [0.005, 0.01, 0.025, None])
+def test_newton_agrees_over_the_readme_psi_range(name, cd0):
+    """The README's claim: agreement over psi in [-15, 15] deg (not only at psi = 0)."""
+    p = specimen(name)
+    for deg in (-15, -10, -5, -1.6, 0, 1.6, 5, 10, 15):
+        assert_agree(p, math.radians(deg), cd0)
+
+
+@pytest.mark.parametrize("cd0", [0.0, -0.01])
+@pytest.mark.parametrize("deg", [-10, 3, 10])
+def test_newton_reaches_nonpositive_cd0_away_from_psi_zero(cd0, deg):
+    """C_D0 <= 0 has no psi = 0 trim (Eq. 27) but may have one at psi != 0."""
+    assert assert_agree(NORBERG, math.radians(deg), cd0)
+
+
+settings_trim = settings(max_examples=40, deadline=None,
+                         suppress_health_check=[HealthCheck.too_slow])
+
+
+@settings_trim
+@given(base=st.sampled_from(CATALOGUE), m=st.floats(0.5, 1.5), r=st.floats(0.5, 1.5),
+       c=st.floats(0.5, 1.5), f=st.floats(0.5, 1.5), cd0=st.floats(0.005, 0.025),
+       r0=st.floats(0.05, 0.35), rf=st.floats(0.7, 1.0), psi_deg=st.floats(-15.0, 15.0))
+def test_newton_agrees_with_paper_property(base, m, r, c, f, cd0, r0, rf, psi_deg):
+    b = specimen(base)
+    p = b.replace(mass=b.mass * m, radius=b.radius * r, chord=b.chord * c, f=b.f * f, cd0=cd0,
+                  r0=r0, rf=rf)
+    assert_agree(p, math.radians(psi_deg))
+
+
+def test_newton_error_names_the_asked_psi_when_there_is_no_start():
+    with pytest.raises(TrimError) as ei:
+        trim(NORBERG, psi=math.radians(10), cd0=200.0, method="newton")
+    msg = str(ei.value)
+    assert msg.startswith("no steady autorotation found for specimen 'norberg' at psi=10 deg, "
+                          "cd0=200"), msg
+    assert "starts from the psi = 0 trim at cd0=200, and there is none" in msg
+    assert "give x0" in msg
+
+
+def test_newton_error_names_the_asked_psi_and_where_it_stalled():
+    with pytest.raises(TrimError) as ei:
+        trim(NORBERG, psi=math.radians(-3), cd0=-0.01, method="newton")
+    msg = str(ei.value)
+    assert msg.startswith("no steady autorotation found for specimen 'norberg' at psi=-3 deg, "
+                          "cd0=-0.01"), msg
+    m = re.search(r"Newton continuation in cd0 from 0\.124 to -0\.01 at psi=-3 deg stalled at "
+                  r"psi=-3 deg, cd0=(-?[0-9.e-]+) ", msg)
+    assert m, msg
+    assert -0.01 < float(m.group(1)) < 0.124       # it got part of the way
+    assert "halved" in msg and "np.float64" not in msg
+
+
+def test_newton_x0_error_prints_plain_numbers():
+    with pytest.raises(TrimError) as ei:
+        trim(NORBERG, psi=0.1, method="newton", x0=np.array([1.5, 0.0, 1.0, 1.0]))
+    msg = str(ei.value)
+    assert "np.float64" not in msg
+    assert "at psi=5.73 deg" in msg and "Newton from x0=[1.5, 0, 1, 1] stalled at [" in msg
+    assert "try without x0" in msg
+
+
+# --- issue #11: the no-root message says what was searched, not that none exists -------
+
+def test_no_root_message_says_none_found_in_the_searched_range():
+    with pytest.raises(TrimError) as ei:
+        trim(NORBERG, cd0=200.0)
+    msg = str(ei.value)
+    assert msg.startswith("no steady autorotation found for specimen 'norberg' at psi=0 deg, "
+                          "cd0=200, w=0 m/s: none found for lambda in [0.001, 10]: "), msg
+    assert "every scanned tip-speed ratio" in msg
+
+
+def test_proven_no_root_message_is_unchanged():
+    """C_D0 <= 0 at psi = 0 is proven to have no root (Eq. 27): that claim stays."""
+    with pytest.raises(TrimError, match=r"^no steady autorotation for specimen 'norberg' at "
+                                        r"psi=0 deg.*Eq\. 27"):
+        trim(NORBERG, cd0=-0.1)
