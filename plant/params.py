@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -24,6 +25,41 @@ __all__ = ["SamaraParams", "SpecimenError", "load_specimen_toml", "SPECIMEN_KEYS
 
 class SpecimenError(ValueError):
     """A specimen's parameters or file are invalid (the message says which and why)."""
+
+
+#: Largest specimen file read (bytes); a specimen file is a few hundred bytes.
+MAX_FILE_BYTES = 1 << 20
+_BOM = b"\xef\xbb\xbf"
+_NUMBER_TYPES = (int, float, np.floating, np.integer)
+
+
+def _show(val) -> str:
+    """A short repr of ``val`` for a message (huge integers by their size)."""
+    if isinstance(val, (int, np.integer)) and not isinstance(val, bool) and abs(int(val)) >= 10**30:
+        try:
+            return f"an integer of {len(str(abs(int(val))))} digits"
+        except ValueError:           # beyond Python's int-to-str digit limit
+            digits = int(abs(int(val)).bit_length() * math.log10(2)) + 1
+            return f"an integer of about {digits} digits"
+    try:
+        text = repr(val)
+    except Exception:                # noqa: BLE001 - a repr that fails is still shown
+        text = f"<{type(val).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _as_number(where: str, key: str, val) -> float:
+    """``val`` as a finite float, or a :class:`SpecimenError` naming ``key`` and why."""
+    if isinstance(val, bool) or not isinstance(val, _NUMBER_TYPES):
+        raise SpecimenError(f"{where}: {key!r} must be a number, got {_show(val)}")
+    try:
+        out = float(val)
+    except (OverflowError, ValueError):
+        raise SpecimenError(f"{where}: {key!r} must be finite, got {_show(val)} "
+                            f"(too large for a float)") from None
+    if not math.isfinite(out):
+        raise SpecimenError(f"{where}: {key!r} must be finite, got {_show(val)}")
+    return out
 
 
 #: Keys a specimen TOML file may carry at top level (required ones first).
@@ -101,16 +137,11 @@ class SamaraParams:
         # a file's errors start with the file; the API's with the specimen name
         where = self.source if self.source else f"specimen {self.name!r}"
         if not isinstance(self.name, str) or not self.name:
-            raise SpecimenError(f"{where}: 'name' must be a non-empty string, got {self.name!r}")
+            raise SpecimenError(f"{where}: 'name' must be a non-empty string, got {_show(self.name)}")
         for fl in fields(self):
             if fl.name in ("name", "source"):
                 continue
-            val = getattr(self, fl.name)
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-                raise SpecimenError(f"{where}: {fl.name!r} must be a number, got {val!r}")
-            if not math.isfinite(float(val)):
-                raise SpecimenError(f"{where}: {fl.name!r} must be finite, got {val!r}")
-            object.__setattr__(self, fl.name, float(val))
+            object.__setattr__(self, fl.name, _as_number(where, fl.name, getattr(self, fl.name)))
         for key, unit in (("mass", "kg"), ("radius", "m"), ("chord", "m"), ("f", ""),
                           ("rho", "kg/m^3"), ("g", "m/s^2")):
             if getattr(self, key) <= 0:
@@ -127,6 +158,13 @@ class SamaraParams:
             raise SpecimenError(f"{where}: 'cds' (seed drag area) must be >= 0 m^2, got {self.cds!r}")
         if self.m_a < 0:
             raise SpecimenError(f"{where}: 'm_a' (added mass) must be >= 0 kg, got {self.m_a!r}")
+        # derived quantities of the model must be finite and positive too
+        for label, value in (("inertia f m R^2 / 3", self.inertia), ("weight m g", self.mass * self.g),
+                             ("blade area R w", self.radius * self.chord)):
+            if not (math.isfinite(value) and value > 0):
+                raise SpecimenError(
+                    f"{where}: the {label} is {value!r}, not a positive finite number "
+                    f"(the values are too extreme for floating point)")
 
     # ------------------------------------------------------------------
     @property
@@ -148,6 +186,13 @@ class SamaraParams:
         The copy no longer claims to come from the source file, so an error
         in ``changes`` names the specimen, not the (blameless) file.
         """
+        names = [fl.name for fl in fields(self) if fl.name != "source"]
+        unknown = sorted(set(changes) - set(names), key=str)
+        if unknown:
+            hints = "".join(f"; did you mean {m[0]!r} for {k!r}?" for k in unknown
+                            for m in [difflib.get_close_matches(str(k), names, n=1)] if m)
+            raise SpecimenError(f"specimen {self.name!r}: unknown parameter(s) {unknown}{hints}; "
+                                f"the parameters are {names}")
         return replace(self, **{"source": "", **changes})
 
     def to_dict(self) -> dict:
@@ -200,19 +245,15 @@ def load_specimen_toml(path) -> tuple[SamaraParams, dict]:
     Raises
     ------
     SpecimenError
-        With the file, the key and the problem: unreadable file, TOML syntax
-        error, a missing or unknown key, a non-number, or an invalid value.
+        With the file, the key and the problem: unreadable file (missing, a
+        directory, not UTF-8, too large), TOML syntax error, a missing or
+        unknown key, a non-number (bools, strings, tables, arrays), a number
+        too large for a float, a non-finite or out-of-range value, or a
+        descriptive table of the wrong type.  A UTF-8 byte-order mark is
+        accepted.
     """
+    data = _read_toml(path)
     path = Path(path)
-    if not path.is_file():
-        raise SpecimenError(f"{path}: specimen file not found")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecimenError(f"{path}: not valid TOML ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecimenError(f"{path}: cannot read specimen file ({exc})") from None
     missing = [k for k in SPECIMEN_KEYS["required"] if k not in data]
     allowed = set(SPECIMEN_KEYS["required"]) | set(SPECIMEN_KEYS["optional"]) | set(SPECIMEN_KEYS["info"])
     unknown = sorted(set(data) - allowed)
@@ -230,7 +271,83 @@ def load_specimen_toml(path) -> tuple[SamaraParams, dict]:
         if key == "name":
             continue
         if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise SpecimenError(f"{path}: key {key!r} must be a number, got {val!r}")
+            raise SpecimenError(f"{path}: key {key!r} must be a number, got {_show(val)}")
     params = SamaraParams(source=str(path), **kw)
     info = {k: data[k] for k in SPECIMEN_KEYS["info"] if k in data}
+    _check_info(path, info)
     return params, info
+
+
+def _read_toml(path) -> dict:
+    """The TOML table of a specimen file, or a :class:`SpecimenError` saying why not.
+
+    A UTF-8 byte-order mark is accepted (as the CSV reader does).
+    """
+    try:
+        path = Path(path)
+    except TypeError:
+        raise SpecimenError(f"a specimen file must be given as a path (str or Path), "
+                            f"got {_show(path)}") from None
+    if "\0" in str(path):
+        raise SpecimenError(f"{str(path)!r}: specimen file not found (a path cannot contain "
+                            f"a NUL byte)")
+    try:
+        if path.is_dir():
+            raise SpecimenError(f"{path}: specimen file not found (it is a directory)")
+        if not path.exists():
+            raise SpecimenError(f"{path}: specimen file not found")
+        if not path.is_file():
+            raise SpecimenError(f"{path}: specimen file not found (it is not a regular file)")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, SpecimenError):
+            raise
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise SpecimenError(f"{path}: cannot read specimen file ({why})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise SpecimenError(f"{path}: cannot read specimen file (larger than "
+                            f"{MAX_FILE_BYTES} bytes; a specimen file is a few hundred)")
+    if raw.startswith(_BOM):
+        raw = raw[len(_BOM):]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecimenError(f"{path}: cannot read specimen file (not UTF-8 text: byte "
+                            f"0x{raw[exc.start]:02x} at offset {exc.start}; TOML must be "
+                            f"UTF-8)") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecimenError(f"{path}: not valid TOML ({exc})") from None
+    except ValueError as exc:       # an integer beyond Python's digit limit
+        where = ""
+        for k, line in enumerate(text.splitlines(), 1):
+            m = re.match(r"\s*([^=\s]+)\s*=\s*[+-]?[0-9_]{1000,}", line)
+            if m:
+                where = f"key {m.group(1)!r} at line {k}: "
+                break
+        raise SpecimenError(f"{path}: not valid TOML ({where}{str(exc).split(';')[0]})") from None
+    except RecursionError:
+        raise SpecimenError(f"{path}: not valid TOML (arrays or tables nested too deeply)") from None
+
+
+def _check_info(path, info: dict) -> None:
+    """The descriptive keys: strings where text is expected, finite numbers in the tables."""
+    for key in ("label", "species"):
+        if key in info and not isinstance(info[key], str):
+            raise SpecimenError(f"{path}: key {key!r} must be a string, got {_show(info[key])}")
+    if "length" in info:
+        _as_number(str(path), "length", info["length"])
+    for key in ("provenance", "table1", "table2", "table4"):
+        if key not in info:
+            continue
+        table = info[key]
+        if not isinstance(table, dict):
+            raise SpecimenError(f"{path}: {key!r} must be a table ([{key}]), got {_show(table)}")
+        for sub, val in table.items():
+            if key == "provenance":
+                if not isinstance(val, str):
+                    raise SpecimenError(f"{path}: '{key}.{sub}' must be a string, got {_show(val)}")
+            else:
+                _as_number(str(path), f"{key}.{sub}", val)

@@ -10,6 +10,7 @@
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,3 +160,165 @@ def test_proven_no_root_message_is_unchanged():
     with pytest.raises(TrimError, match=r"^no steady autorotation for specimen 'norberg' at "
                                         r"psi=0 deg.*Eq\. 27"):
         trim(NORBERG, cd0=-0.1)
+
+
+# --- defect 6 and 8: every specimen problem is a SpecimenError naming file, field, reason --
+
+from samara_ctrl.plant import SpecimenError, load_specimen_toml  # noqa: E402
+
+GOOD = ('name = "t"\nmass = 0.00013\nradius = 0.035\nchord = 0.0095\nf = 0.238\n'
+        'cd0 = 0.124\n')
+
+
+def spec_file(tmp_path, text=GOOD, raw=None, name="spec.toml"):
+    path = tmp_path / name
+    if raw is not None:
+        path.write_bytes(raw)
+    else:
+        path.write_text(text, encoding="utf-8")
+    return path
+
+
+def error_of(arg):
+    with pytest.raises(SpecimenError) as ei:
+        specimen(arg)
+    return str(ei.value)
+
+
+@pytest.mark.parametrize("text, fragments", [
+    (GOOD.replace("mass = 0.00013", "mass = " + "9" * 400),
+     ["'mass' must be finite, got an integer of 400 digits (too large for a float)"]),
+    (GOOD.replace("f = 0.238", "f = -" + "9" * 400), ["'f' must be finite", "400 digits"]),
+    (GOOD.replace("mass = 0.00013", "mass = " + "9" * 5000),
+     ["not valid TOML (key 'mass' at line 2", "4300 digits"]),
+    (GOOD + "length = " + "1" * 400 + "\n", ["'length' must be finite", "400 digits"]),
+    (GOOD + "[table2]\nv0_exp = " + "1" * 400 + "\n", ["'table2.v0_exp' must be finite"]),
+    (GOOD + "[table2]\nv0_exp = \"fast\"\n", ["'table2.v0_exp' must be a number, got 'fast'"]),
+    (GOOD + "table2 = 5\n", ["'table2' must be a table ([table2]), got 5"]),
+    (GOOD + "label = 5\n", ["key 'label' must be a string, got 5"]),
+    (GOOD + "[provenance]\nsource = 1\n", ["'provenance.source' must be a string, got 1"]),
+    (GOOD + "x = " + "[" * 3000 + "]" * 3000 + "\n", ["not valid TOML (arrays or tables nested"]),
+    (GOOD.replace("mass = 0.00013", "mass.value = 0.1"),
+     ["key 'mass' must be a number, got {'value': 0.1}"]),
+    (GOOD.replace("mass = 0.00013", "mass = true"), ["key 'mass' must be a number, got True"]),
+    (GOOD.replace("mass = 0.00013", "mass = nan"), ["'mass' must be finite, got nan"]),
+    (GOOD.replace("mass = 0.00013", "mass = \"1e-4\""), ["key 'mass' must be a number, got '1e-4'"]),
+    (GOOD.replace('name = "t"', "name = {a = 1}"), ["'name' must be a non-empty string"]),
+    (GOOD.replace("mass = 0.00013\n", ""), ["missing required key(s) ['mass']"]),
+    (GOOD + "mas = 1\n", ["unknown key(s) ['mas']", "did you mean 'mass'"]),
+    (GOOD.replace("mass = 0.00013", "mass = 1e-300").replace("radius = 0.035", "radius = 1e-300"),
+     ["the inertia f m R^2 / 3 is 0.0, not a positive finite number"]),
+    (GOOD.replace("mass = 0.00013", "mass = 1e300").replace("f = 0.238", "f = 1e300"),
+     ["the inertia f m R^2 / 3 is inf"]),
+])
+def test_bad_specimen_file_is_a_specimen_error(tmp_path, text, fragments):
+    path = spec_file(tmp_path, text)
+    msg = error_of(path)
+    assert msg.startswith(f"{path}: "), msg
+    for fragment in fragments:
+        assert fragment in msg, msg
+    assert "\n" not in msg and len(msg) < 400
+
+
+def test_bad_file_shapes_are_specimen_errors(tmp_path):
+    latin = spec_file(tmp_path, raw=GOOD.replace('"t"', '"caf\xe9"').encode("latin-1"))
+    assert error_of(latin) == (f"{latin}: cannot read specimen file (not UTF-8 text: byte 0xe9 "
+                               f"at offset 11; TOML must be UTF-8)")
+    assert error_of(tmp_path) == f"{tmp_path}: specimen file not found (it is a directory)"
+    assert error_of(Path("/dev/null")) == ("/dev/null: specimen file not found (it is not a "
+                                           "regular file)")
+    assert "a path cannot contain a NUL byte" in error_of("a\0b.toml")
+    long = "x" * 5000 + ".toml"
+    assert error_of(long).startswith(f"{long}: cannot read specimen file (File name too long)")
+    for bad in (None, 5):
+        with pytest.raises(SpecimenError, match=r"^a specimen file must be given as a path"):
+            load_specimen_toml(bad)
+
+
+def test_unreadable_file_is_a_specimen_error(tmp_path, monkeypatch):
+    path = spec_file(tmp_path)
+
+    def denied(self, *a, **k):
+        raise PermissionError(13, "Permission denied", str(self))
+    monkeypatch.setattr(Path, "open", denied)
+    assert error_of(path) == f"{path}: cannot read specimen file (Permission denied)"
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    path = spec_file(tmp_path, raw=b"\xef\xbb\xbf" + GOOD.encode())
+    assert specimen(path) == specimen(spec_file(tmp_path, name="plain.toml"))
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    ({"mass": 10**400}, "'mass' must be finite, got an integer of 401 digits"),
+    ({"foo": 1}, "unknown parameter(s) ['foo']"),
+    ({"mas": 1}, "did you mean 'mass' for 'mas'?"),
+    ({"mass": "1"}, "'mass' must be a number, got '1'"),
+    ({"mass": 1j}, "'mass' must be a number, got 1j"),
+])
+def test_bad_override_is_a_specimen_error(kw, fragment):
+    msg = error_of_override(kw)
+    assert msg.startswith("specimen 'norberg': ") and fragment in msg, msg
+
+
+def error_of_override(kw):
+    with pytest.raises(SpecimenError) as ei:
+        specimen("norberg", **kw)
+    return str(ei.value)
+
+
+def test_api_huge_int_is_a_specimen_error():
+    with pytest.raises(SpecimenError, match=r"^specimen 'x': 'cd0' must be finite, got an "
+                                            r"integer of 401 digits"):
+        SamaraParams("x", 1e-4, 0.03, 0.01, 0.2, 10**400)
+
+
+def test_cli_huge_int_is_one_line_not_a_traceback(tmp_path, capsys):
+    from samara_ctrl.cli import main
+    path = spec_file(tmp_path, GOOD.replace("mass = 0.00013", "mass = " + "9" * 400))
+    for argv in (["trim", str(path)], ["linearize", str(path)],
+                 ["simulate", str(path), "--t-end", "0.01"]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err
+        assert f"{path}: 'mass' must be finite, got an integer of 400 digits" in err
+
+
+toml_values = st.one_of(
+    st.integers(min_value=-10**500, max_value=10**500).map(str),
+    st.floats(allow_nan=True, allow_infinity=True).map(
+        lambda v: "nan" if math.isnan(v) else ("inf" if v == math.inf else
+                                               "-inf" if v == -math.inf else repr(v))),
+    st.sampled_from(["true", "false", '"x"', '""', "[1, 2]", "{ a = 1 }", "1979-05-27",
+                     "[]", "{}", "0", "-0.0"]),
+    st.text(max_size=12).map(lambda s: '"' + s.replace("\\", "").replace('"', "") + '"'),
+)
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(["name", "mass", "radius", "chord", "f", "cd0", "r0", "rf", "rho",
+                            "g", "k_lev", "cds", "m_a", "length", "label", "zzz"]),
+       value=toml_values, bom=st.booleans())
+def test_any_value_loads_or_is_a_specimen_error(tmp_path, key, value, bom):
+    lines = [ln for ln in GOOD.splitlines() if not ln.startswith(f"{key} =")]
+    text = "\n".join(lines + [f"{key} = {value}"]) + "\n"
+    path = spec_file(tmp_path, raw=(b"\xef\xbb\xbf" if bom else b"") + text.encode("utf-8"))
+    try:
+        p = specimen(path)
+    except SpecimenError as exc:
+        msg = str(exc)
+        assert msg.startswith(f"{path}: ") and "\n" not in msg and len(msg) < 500, msg
+        return
+    assert all(math.isfinite(v) for k, v in p.to_dict().items() if k != "name")
+
+
+@settings(max_examples=100, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(raw=st.binary(max_size=200))
+def test_any_bytes_load_or_are_a_specimen_error(tmp_path, raw):
+    path = spec_file(tmp_path, raw=GOOD.encode()[: len(raw) % 60] + raw)
+    try:
+        specimen(path)
+    except SpecimenError as exc:
+        assert str(exc).startswith(f"{path}: ")
