@@ -18,7 +18,7 @@ import numpy as np
 from .model import DEFAULT_NODES, INPUTS, get_model
 from .params import SamaraParams
 
-__all__ = ["SimulationError", "simulate", "integrator"]
+__all__ = ["SimulationError", "simulate", "integrator", "default_points"]
 
 
 class SimulationError(RuntimeError):
@@ -52,6 +52,22 @@ def integrator(grid: tuple, *, n_nodes: int = DEFAULT_NODES, with_position: bool
     return ca.Function("samara_sim", [x0, upm], [X, Y], ["x0", "up"], ["X", "Y"])
 
 
+#: Output spacing of the default grid (s).
+DEFAULT_DT = 1e-3
+#: Most output times of the default grid (a longer run gets a coarser grid).
+MAX_DEFAULT_POINTS = 1_000_001
+
+
+def default_points(t_end: float) -> int:
+    """Number of output times of the default grid on ``[0, t_end]``.
+
+    ``DEFAULT_DT`` spacing, with at least the two end points (so a run
+    shorter than one spacing still reports its start and end) and at most
+    ``MAX_DEFAULT_POINTS``.
+    """
+    return int(min(max(round(t_end / DEFAULT_DT) + 1, 2), MAX_DEFAULT_POINTS))
+
+
 def _check_vec(name, val, n):
     try:
         arr = np.asarray(val, dtype=float).ravel()
@@ -83,7 +99,9 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
         Constant inputs: feathering angle (rad), drag coefficient (default
         the specimen's), vertical wind (m/s).
     n_points : int, optional
-        Number of output times on ``[0, t_end]`` (default 1 ms spacing).
+        Number of output times on ``[0, t_end]``, >= 2 (default: 1 ms
+        spacing, at least the two end points and at most
+        ``MAX_DEFAULT_POINTS``; see :func:`default_points`).
     t_eval : array_like, optional
         Explicit increasing output times starting at 0 (overrides
         ``n_points``).
@@ -121,10 +139,15 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
         if (isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.integer, np.floating))
                 or not math.isfinite(t_end) or t_end <= 0):
             raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
-        n = n_points if n_points is not None else int(round(t_end * 1000)) + 1
-        if int(n) != n or n < 2:
-            raise ValueError(f"n_points must be an integer >= 2, got {n_points!r}")
-        t = np.linspace(0.0, float(t_end), int(n))
+        if n_points is None:
+            n = default_points(t_end)
+        else:
+            if (isinstance(n_points, bool)
+                    or not isinstance(n_points, (int, float, np.integer, np.floating))
+                    or not math.isfinite(n_points) or int(n_points) != n_points or n_points < 2):
+                raise ValueError(f"n_points must be an integer >= 2, got {n_points!r}")
+            n = int(n_points)
+        t = np.linspace(0.0, float(t_end), n)
     x0 = np.zeros(model.nx) if x0 is None else _check_vec("x0", x0, model.nx)
     if abs(x0[0]) >= math.pi / 2:
         raise ValueError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")

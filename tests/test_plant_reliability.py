@@ -322,3 +322,34 @@ def test_any_bytes_load_or_are_a_specimen_error(tmp_path, raw):
         specimen(path)
     except SpecimenError as exc:
         assert str(exc).startswith(f"{path}: ")
+
+
+# --- defect 8: simulate's messages name only what the caller can set ------------------
+
+from samara_ctrl.plant import simulate  # noqa: E402
+from samara_ctrl.plant.simulate import DEFAULT_DT, MAX_DEFAULT_POINTS, default_points  # noqa: E402
+
+
+@pytest.mark.parametrize("t_end", [0.0005, 1e-9, DEFAULT_DT / 2])
+def test_short_t_end_reports_start_and_end(t_end):
+    resp = simulate(NORBERG, t_end=t_end)
+    assert list(resp.time) == [0.0, t_end]
+    assert np.all(np.isfinite(resp.states))
+
+
+def test_default_grid_is_bounded():
+    assert default_points(3.0) == 3001
+    assert default_points(1e-6) == 2
+    assert default_points(1e12) == MAX_DEFAULT_POINTS
+
+
+def test_cli_short_t_end_runs_and_never_names_n_points(capsys):
+    from samara_ctrl.cli import main
+    rc = main(["simulate", "norberg", "--t-end", "0.0005"])
+    out, err = capsys.readouterr()
+    assert rc == 0 and "n_points" not in out + err, err
+
+
+def test_api_bad_n_points_still_names_n_points():
+    with pytest.raises(ValueError, match=r"^n_points must be an integer >= 2, got 1$"):
+        simulate(NORBERG, t_end=0.0005, n_points=1)
