@@ -54,11 +54,32 @@ it tracks as well as the converged solvers, and it keeps working where the
 Gauss-Newton SQP / FATROP stop converging (references the actuators cannot
 hold under a strong downdraft, see the module tests and benchmark).
 
-A failed solve (solver status, exception, non-finite or constraint-violating
-first move, or an injected failure) never reaches the plant: the controller
-falls back (``fallback="hold"`` holds the last applied input; ``"lqr"``
-applies the LQR of the same loop), counts it in ``fallbacks`` and records why
-in ``fallback_log``.
+Robustness under sustained disturbances (issue #15):
+
+* the prediction carries the vertical wind as a parameter, estimated each
+  sample from the last one-step prediction error (a Gauss-Newton fit of
+  ``w`` through the stage map, ``estimate_wind=True``): under a sustained
+  wind step the plan predicts what the plant does;
+* a failed solve (solver status, exception, non-finite solution, a first
+  move clearly outside the limits, or an injected failure) never reaches
+  the plant: the controller falls back (``fallback="lqr"``, the default,
+  applies the LQR of the same loop; ``"hold"`` holds the last applied
+  input), counts it in ``fallbacks`` (and by kind: ``solver_failures``,
+  ``nan_steps``, ``infeasible_moves``) and records why in ``fallback_log``.
+  The solvers print nothing (their messages become these counts);
+* the applied command is always inside the box and the rate limits: a first
+  move that is only slightly outside (QP tolerance) and every fallback
+  command are clipped, and counted in ``clipped``;
+* a reference met in the loop that was not prepared comes from a reachable-set
+  table (batched trims over the input box, built once, interpolated by cubic
+  splines) - no trim solve per sample; an unreachable one saturates to the
+  nearest reachable reference, with one warning and a count
+  (``saturated_refs``).  :meth:`MPCController.target` and
+  :meth:`~MPCController.prepare` still solve exactly and raise
+  :class:`~samara_ctrl.controllers.reachability.UnreachableReference`;
+* an actuator box that excludes the specimen's own trim input is refused at
+  construction (:class:`ActuatorRangeError`, also raised for the LQR through
+  :func:`check_actuator_range`).
 """
 
 from __future__ import annotations
@@ -74,10 +95,11 @@ from scipy.linalg import solve_discrete_are
 from . import codegen
 from .actuators import CL_STATES, expr
 from .lqr import _CHANNELS, DEFAULT_SCALES
-from .reachability import LOOPS, reference_trim, target_trim
+from .reachability import LOOPS, UnreachableReference, reference_trim, target_trim
 
 __all__ = ["MPCController", "DEFAULT_MPC_SCALES", "SOLVERS", "FAST_SOLVERS", "DEFAULT_SOLVER",
-           "QP_SOLVERS", "DEFAULT_QPSOL", "stage_function", "compiled_stage_function"]
+           "QP_SOLVERS", "DEFAULT_QPSOL", "stage_function", "compiled_stage_function",
+           "ActuatorRangeError", "check_actuator_range", "ReachableTable"]
 
 #: Solver options offered by :class:`MPCController`.
 SOLVERS = ("ipopt", "rti", "sqp", "fatrop")
@@ -114,6 +136,40 @@ _OK_STATUS = {
     "fatrop": {"0"},
 }
 _MOVE_TOL = 1e-6
+#: A first move outside the limits by at most this fraction of the per-sample
+#: move (or of the box width without a rate limit) is a QP tolerance: clipped
+#: and counted; beyond it the step has failed (fallback).
+_CLIP_FRACTION = 0.05
+#: Bound on the wind estimate (m/s).
+_WIND_MAX = 10.0
+
+
+class ActuatorRangeError(ValueError):
+    """An actuator box that excludes the specimen's own trim input."""
+
+
+def check_actuator_range(cplant, trim) -> None:
+    """Refuse an actuator box that does not contain the trim input it must hold.
+
+    Raises
+    ------
+    ActuatorRangeError
+        Naming the actuator, its range and the trim value.
+    """
+    name = cplant.params.name
+    for label, act, val, deg in (("flap servo", cplant.servo, trim.psi, True),
+                                 ("drag actuator", cplant.drag, trim.cd0, False)):
+        if not (act.lower <= val <= act.upper):
+            if deg:
+                rng = f"[{math.degrees(act.lower):.3g}, {math.degrees(act.upper):.3g}] deg"
+                v = f"psi = {math.degrees(val):.4g} deg"
+            else:
+                rng = f"[{act.lower:.4g}, {act.upper:.4g}]"
+                v = f"cd0 = {val:.4g}"
+            raise ActuatorRangeError(
+                f"the {label}'s range {rng} excludes the trim value {v} of specimen {name!r}: "
+                "no controller can hold the design point; widen the actuator range or trim "
+                "at an input inside it")
 
 
 # ----------------------------------------------------------------------
@@ -123,21 +179,24 @@ _STAGE_CACHE: dict = {}
 _SOURCE_CACHE: dict = {}
 
 
-def stage_function(cplant, dt: float, substeps: int = 2) -> ca.Function:
+def stage_function(cplant, dt: float, substeps: int = 2, wind: bool = False) -> ca.Function:
     """``F(x, u) -> x+``: ``substeps`` RK4 steps of the controlled-plant RHS over ``dt``.
 
-    ``u = (psi_cmd, cd0_cmd)``, wind ``w = 0``; built from :func:`expr` (the
-    one model) with the specimen's parameters folded in (SX).
+    ``u = (psi_cmd, cd0_cmd)``; built from :func:`expr` (the one model) with
+    the specimen's parameters folded in (SX).  The vertical wind is zero, or
+    with ``wind=True`` a third input: ``F(x, u, w) -> x+`` (``w`` in m/s,
+    positive up, constant over the interval).
     """
     key = (cplant.servo, cplant.drag, tuple(np.asarray(cplant.p, dtype=float)), cplant.n_nodes,
-           float(dt), int(substeps))
+           float(dt), int(substeps), bool(wind))
     if key not in _STAGE_CACHE:
         x = ca.SX.sym("x", 6)
         u = ca.SX.sym("u", 2)
+        w = ca.SX.sym("w") if wind else ca.SX(0.0)
         pnum = ca.DM(cplant.p)
 
         def f(xx):
-            return expr(cplant.servo, cplant.drag, xx, ca.vertcat(u, 0.0), pnum, cplant.n_nodes)
+            return expr(cplant.servo, cplant.drag, xx, ca.vertcat(u, w), pnum, cplant.n_nodes)
 
         h = dt / substeps
         xn = x
@@ -147,14 +206,25 @@ def stage_function(cplant, dt: float, substeps: int = 2) -> ca.Function:
             k3 = f(xn + 0.5 * h * k2)
             k4 = f(xn + h * k3)
             xn = xn + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        _STAGE_CACHE[key] = ca.Function("mpc_step", [x, u], [xn], ["x", "u"], ["xn"])
+        if wind:
+            _STAGE_CACHE[key] = ca.Function("mpc_step_w", [x, u, w], [xn], ["x", "u", "w"], ["xn"])
+        else:
+            _STAGE_CACHE[key] = ca.Function("mpc_step", [x, u], [xn], ["x", "u"], ["xn"])
     return _STAGE_CACHE[key]
 
 
 def _stage_jacobian(F):
+    """``(A, B)`` of the stage map at zero wind."""
     x, u = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
-    xn = F(x, u)
+    xn = F(x, u, 0.0) if F.n_in() == 3 else F(x, u)
     return ca.Function("mpc_step_AB", [x, u], [ca.jacobian(xn, x), ca.jacobian(xn, u)])
+
+
+def _wind_sensitivity(F):
+    """``(x+, dx+/dw)`` of a stage map with the wind input."""
+    x, u, w = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("w")
+    xn = F(x, u, w)
+    return ca.Function("mpc_step_dw", [x, u, w], [xn, ca.jacobian(xn, w)])
 
 
 def compiled_stage_function(F: ca.Function, cflags: str = "-O1") -> ca.Function:
@@ -185,8 +255,141 @@ def compiled_stage_function(F: ca.Function, cflags: str = "-O1") -> ca.Function:
                                   what="MPC prediction model")
 
 
+class ReachableTable:
+    """Steady states over the actuator box, interpolated: references -> targets.
+
+    Built once from batched trims (:func:`samara_ctrl.plant.trim_batch`):
+    for the single-input loops over the moving input's range (the other
+    input held at the trim), for ``"mimo"`` over a grid of both inputs.
+    Cubic splines of the equilibrium states in the inputs give the target of
+    any reference without a trim solve; outside the reachable set the
+    reference saturates to the nearest reachable one.
+
+    For a single-input loop the reachable range is that of the monotonic
+    branch of the steady map through the trim input (the branch the exact
+    :func:`~samara_ctrl.controllers.reachability.reference_trim` picks: the
+    crossing nearest the nominal input).  For ``"mimo"`` "nearest" is in the
+    Bryson-scaled distance ``((theta - theta_ref)/s_theta)^2 + ((v0 -
+    v0_ref)/s_v0)^2``.
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+    loop : str
+    trim : TrimResult
+        Gives the held input and the nominal branch.
+    n : int
+        Grid points per input (default 161 for one input, 41 per input for
+        ``"mimo"``).
+    scales : (float, float)
+        ``(s_theta, s_v0)`` for the mimo distance.
+    """
+
+    def __init__(self, cplant, loop, trim, n=None, scales=(math.radians(0.5), 0.005)):
+        from scipy.interpolate import CubicSpline, RectBivariateSpline
+
+        from samara_ctrl.plant import trim_batch
+
+        self.loop = loop
+        self.scales = np.asarray(scales, dtype=float)
+        pv = np.asarray(cplant.p, dtype=float)
+        lo = np.array([cplant.servo.lower, cplant.drag.lower])
+        hi = np.array([cplant.servo.upper, cplant.drag.upper])
+        self.lo, self.hi = lo, hi
+        outs, ins = _CHANNELS[loop]
+        self.outputs, self.inputs = list(outs), list(ins)
+        held = np.array([trim.psi, trim.cd0])
+        if len(ins) == 1:
+            j, i = ins[0], outs[0]
+            n = n or 161
+            grid = np.linspace(lo[j], hi[j], n)
+            u = np.repeat(held[:, None], n, axis=1)
+            u[j] = grid
+            X = trim_batch(np.repeat(pv[:, None], n, axis=1), u[0], u[1]).x
+            y = X[i]
+            dy = np.diff(y)
+            k0 = int(np.clip(np.searchsorted(grid, held[j]) - 1, 0, n - 2))
+            sgn = np.sign(dy[k0])
+            a = k0
+            while a > 0 and np.sign(dy[a - 1]) == sgn:
+                a -= 1
+            b = k0
+            while b < n - 2 and np.sign(dy[b + 1]) == sgn:
+                b += 1
+            sl = slice(a, b + 2)
+            ub, yb = grid[sl], y[sl]
+            order = np.argsort(yb)
+            self._u_of_y = CubicSpline(yb[order], ub[order])
+            self._x_of_u = CubicSpline(grid, X, axis=1)
+            self.range = (float(yb.min()), float(yb.max()))
+            self._held = held
+        else:
+            n = n or 41
+            gp, gc = np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n)
+            P, C = np.meshgrid(gp, gc, indexing="ij")
+            X = trim_batch(np.repeat(pv[:, None], n * n, axis=1), P.ravel(), C.ravel()).x
+            self._grid = (P.ravel(), C.ravel(), X)
+            self._spl = [RectBivariateSpline(gp, gc, X[r].reshape(n, n), kx=3, ky=3)
+                         for r in range(4)]
+
+    def _state_2d(self, z, dx=0, dy=0):
+        return np.array([float(s.ev(z[0], z[1], dx=dx, dy=dy)) for s in self._spl])
+
+    def lookup(self, ref):
+        """``(x_ref, u_ref, reached, saturated)`` for ``ref = (theta_ref, v0_ref)``.
+
+        ``reached`` is the reference actually targeted (``ref`` itself unless
+        ``saturated``).
+        """
+        ref = np.asarray(ref, dtype=float)
+        if len(self.inputs) == 1:
+            j, i = self.inputs[0], self.outputs[0]
+            r = float(ref[0 if i == 0 else 1])
+            rc = float(np.clip(r, *self.range))
+            uj = float(np.clip(self._u_of_y(rc), self.lo[j], self.hi[j]))
+            u = self._held.copy()
+            u[j] = uj
+            xs = np.asarray(self._x_of_u(uj), dtype=float)
+            reached = ref.copy()
+            reached[0 if i == 0 else 1] = rc
+            sat = abs(rc - r) > 1e-12 * (1.0 + abs(r))
+        else:
+            from scipy.optimize import least_squares
+
+            sc = self.scales
+
+            def res(z):
+                s = self._state_2d(z)
+                return np.array([s[0] - ref[0], s[3] - ref[1]]) / sc
+
+            def jac(z):
+                gx, gy = self._state_2d(z, dx=1), self._state_2d(z, dy=1)
+                return np.array([[gx[0], gy[0]], [gx[3], gy[3]]]) / sc[:, None]
+
+            P, C, X = self._grid
+            d = ((X[0] - ref[0]) / sc[0]) ** 2 + ((X[3] - ref[1]) / sc[1]) ** 2
+            z0 = np.array([P[np.argmin(d)], C[np.argmin(d)]])
+            sol = least_squares(res, z0, jac=jac, bounds=(self.lo, self.hi), xtol=1e-15,
+                                ftol=1e-15, gtol=1e-15, method="trf")
+            u = np.clip(sol.x, self.lo, self.hi)
+            xs = self._state_2d(u)
+            sat = bool(np.max(np.abs(res(u))) > 1e-3)     # 1e-3 Bryson scales
+            reached = np.array([xs[0], xs[3]]) if sat else ref.copy()
+        x_ref = np.concatenate([xs, u])
+        x_ref[1] = 0.0                                   # steady: no pitch rate
+        return x_ref, np.array([u[0], u[1], 0.0]), reached, bool(sat)
+
+
 class _InjectedFailure(RuntimeError):
     pass
+
+
+class _StepFailure(RuntimeError):
+    """A solve whose result must not reach the plant; ``kind`` is counted."""
+
+    def __init__(self, kind, message):
+        super().__init__(message)
+        self.kind = kind
 
 
 class MPCController:
@@ -228,9 +431,13 @@ class MPCController:
     max_iter : int, optional
         Iteration limit (default 1 for ``"rti"``, 50 for ``"sqp"``, 100 for
         ``"ipopt"`` and ``"fatrop"``).
-    fallback : {"hold", "lqr"}
-        On a failed solve: hold the last applied input, or apply the LQR of
-        the same loop (:func:`~samara_ctrl.controllers.lqr.design_lqr`).
+    fallback : {"lqr", "hold"}
+        On a failed solve: apply the LQR of the same loop
+        (:func:`~samara_ctrl.controllers.lqr.design_lqr`, the default), or
+        hold the last applied input.
+    estimate_wind : bool
+        Estimate the vertical wind from the one-step prediction error and
+        use it in the prediction (default True).
     inject_failure_at : set of int or callable, optional
         Test hook: sample indices (counted from ``reset()``) whose solve is
         declared failed, or ``fn(k, t, x) -> bool``.
@@ -248,7 +455,7 @@ class MPCController:
     Attributes
     ----------
     fallbacks : int
-        Failed solves since ``reset()``.
+        Failed solves since ``reset()`` (see :meth:`stats` for the kinds).
     fallback_log : list of dict
         ``{"k", "t", "reason", "action"}`` per fallback.
     solve_times : list of float
@@ -258,8 +465,8 @@ class MPCController:
     def __init__(self, cplant, loop: str = "mimo", *, dt: float = 0.02, horizon: int = 20,
                  solver: str = DEFAULT_SOLVER, weights: dict | None = None, trim=None,
                  rate_limits=None, substeps: int = 2, integral: bool = True,
-                 qpsol: str | None = None, max_iter: int | None = None, fallback: str = "hold",
-                 inject_failure_at=None, codegen: bool = True, cflags: str = "-O1",
+                 qpsol: str | None = None, max_iter: int | None = None, fallback: str = "lqr",
+                 estimate_wind: bool = True, inject_failure_at=None, codegen: bool = True, cflags: str = "-O1",
                  threads: int = 1, solver_options: dict | None = None, name: str | None = None):
         from samara_ctrl.plant import trim as do_trim
 
@@ -302,6 +509,8 @@ class MPCController:
         self.threads = max(1, int(threads))
         self.solver_options = dict(solver_options or {})
         self.trim = trim if trim is not None else do_trim(cplant.params)
+        check_actuator_range(cplant, self.trim)
+        self.estimate_wind = bool(estimate_wind)
         self.outputs, self.inputs = (list(v) for v in _CHANNELS[loop])
         self.held = [i for i in (0, 1) if i not in self.inputs]
         base = dict(DEFAULT_MPC_SCALES, **(MIMO_SCALES if loop == "mimo" else {}))
@@ -327,8 +536,18 @@ class MPCController:
 
         t0 = time.perf_counter()
         self._build()
-        self.build_time = time.perf_counter() - t0
         self._ref_cache = {}
+        self._online_cache = {}
+        try:
+            sc = (self.scales["theta"], self.scales["v0"])
+            self.table = ReachableTable(cplant, loop, self.trim, scales=sc)
+        except Exception as exc:            # noqa: BLE001 - then the exact solve per new reference
+            warnings.warn(f"no reachable-set table for {cplant.params.name!r} ({exc}); new "
+                          "references in the loop are solved exactly", RuntimeWarning,
+                          stacklevel=2)
+            self.table = None
+        self.build_time = time.perf_counter() - t0
+        self._last_target = None
         self.reset()
 
     # ------------------------------------------------------------------
@@ -357,9 +576,10 @@ class MPCController:
         self.Q, self.R, self.S, self.Qz = Q, R, S, Qz
 
         # one interval of the prediction (RK4 substeps of the one model, w = 0)
-        F_sx = stage_function(self.cplant, dt, self.substeps)
+        F_sx = stage_function(self.cplant, dt, self.substeps, wind=True)
         self._F = F_sx
         self._F_jac = _stage_jacobian(F_sx)
+        self._F_dw = _wind_sensitivity(F_sx)
         F = compiled_stage_function(F_sx, self.cflags) if (
             self.solver != "ipopt" and self.codegen) else F_sx
         self.compiled = F is not F_sx
@@ -370,7 +590,7 @@ class MPCController:
         self._ia = [np.arange(k * stride, k * stride + na) for k in range(N + 1)]
         self._iu = [np.arange(k * stride + na, k * stride + na + nu) for k in range(N)]
         self.nw = N * stride + na
-        npar = na + nx + 2 + na * na           # a_0, x_ref, u_ref, P
+        npar = na + nx + 2 + na * na + 1       # a_0, x_ref, u_ref, P, wind
         self.np_ = npar
         # FATROP wants x_{k+1} - F(x_k, u_k), HPIPM F(x_k, u_k) - x_{k+1}
         gap_sign = -1.0 if self.solver == "fatrop" else 1.0
@@ -379,7 +599,8 @@ class MPCController:
             w = sym.sym("w", self.nw)
             p = sym.sym("p", npar)
             p_a0, p_xr, p_ur = p[:na], p[na:na + nx], p[na + nx:na + nx + 2]
-            p_P = ca.reshape(p[na + nx + 2:], na, na)
+            p_P = ca.reshape(p[na + nx + 2:na + nx + 2 + na * na], na, na)
+            p_w = p[npar - 1]
             Wm = ca.reshape(w[:N * stride], stride, N)           # one column per stage
             Xk, Vk, Zk, Uk = Wm[:nx, :], Wm[nx:nx + nu, :], Wm[nx + nu:na, :], Wm[na:, :]
             aN = w[N * stride:]
@@ -387,7 +608,7 @@ class MPCController:
             Xn, Vn, Zn = nxt[:nx, :], nxt[nx:nx + nu, :], nxt[nx + nu:, :]
             rows = [Uk[self.inputs.index(i), :] if i in self.inputs else ca.repmat(p_ur[i], 1, N)
                     for i in (0, 1)]
-            gaps = [Fmap(Xk, ca.vertcat(*rows)) - Xn, Uk - Vn]
+            gaps = [Fmap(Xk, ca.vertcat(*rows), ca.repmat(p_w, 1, N)) - Xn, Uk - Vn]
             if nz:
                 err = Xk[self.outputs, :] - ca.repmat(p_xr[self.outputs], 1, N)
                 gaps.append(Zk + dt * err - Zn)
@@ -455,7 +676,9 @@ class MPCController:
 
         nlp = {"x": w, "p": p, "f": J, "g": g}
         self._cost = ca.Function("mpc_cost", [w, p], [J])
-        opts = {"error_on_fail": False}
+        # the solvers print nothing: failures and NaN evaluations become counted statistics
+        # (calc_lam_p would re-evaluate the gradient at a failed iterate and warn)
+        opts = {"error_on_fail": False, "show_eval_warnings": False, "calc_lam_p": False}
         if not self.compiled:
             opts["expand"] = True                 # evaluate as SX (the model is SX)
         if self.solver == "ipopt":
@@ -577,9 +800,9 @@ class MPCController:
     # ------------------------------------------------------------------
     # solving
     # ------------------------------------------------------------------
-    def _params(self, x, v0, z, x_ref, u_ref, P):
+    def _params(self, x, v0, z, x_ref, u_ref, P, w=0.0):
         a0 = np.concatenate([x, v0, z])
-        return a0, np.concatenate([a0, x_ref, u_ref[:2], P.ravel(order="F")])
+        return a0, np.concatenate([a0, x_ref, u_ref[:2], P.ravel(order="F"), [float(w)]])
 
     def _cold_guess(self, a0):
         w = np.zeros(self.nw)
@@ -606,8 +829,13 @@ class MPCController:
                 out[blocks[k]] = lam[blocks[k + 1]]
         return out
 
-    def _solve(self, pv, v0, w0, lam_x0, lam_g0):
-        """One solver call; returns ``(w, lam_x, lam_g, iterations, status)`` or raises."""
+    def _solve(self, pv, v0, w0, lam_x0, lam_g0, *, clip: bool = False):
+        """One solver call; returns ``(w, lam_x, lam_g, iterations, status, clipped)``.
+
+        Raises :class:`_StepFailure` (kind ``"nan"``, ``"solver"`` or
+        ``"move"``).  With ``clip`` a first move outside the limits by at most
+        :data:`_CLIP_FRACTION` of the allowed move is clipped into them.
+        """
         sol = self._nlpsol(x0=w0, p=pv, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg,
                            ubg=self._ubg, lam_x0=lam_x0, lam_g0=lam_g0)
         st = self._nlpsol.stats()
@@ -615,24 +843,35 @@ class MPCController:
         iters = int(st.get("iter_count", -1))
         self._last_status = status
         w = np.asarray(sol["x"]).ravel()
-        if status not in _OK_STATUS[self.solver]:
-            raise RuntimeError(f"solver status {status!r} after {iters} iterations")
         if not np.all(np.isfinite(w)):
-            raise RuntimeError("non-finite solution")
+            raise _StepFailure("nan", f"non-finite solution (solver status {status!r})")
+        if status not in _OK_STATUS[self.solver]:
+            raise _StepFailure("solver", f"solver status {status!r} after {iters} iterations")
         um = w[self._iu[0]]
         lo, hi = self.lower[self.inputs], self.upper[self.inputs]
-        if (np.any(um < lo - _MOVE_TOL) or np.any(um > hi + _MOVE_TOL)
-                or np.any(np.abs(um - v0) > self.max_move[self.inputs] + _MOVE_TOL)):
-            raise RuntimeError(f"first move {um} violates the input constraints")
+        mm = self.max_move[self.inputs]
+        excess = np.maximum.reduce([lo - um, um - hi, np.abs(um - v0) - mm])
+        if np.any(excess > _MOVE_TOL):
+            allowed = _CLIP_FRACTION * np.where(np.isfinite(mm), mm, hi - lo)
+            if not clip or np.any(excess > allowed):
+                raise _StepFailure("move", f"first move {um} violates the input constraints "
+                                           f"(by up to {float(np.max(excess)):.3g})")
+            um = np.clip(np.clip(um, lo, hi), v0 - mm, v0 + mm)
+            w = w.copy()
+            w[self._iu[0]] = um
+            clipped = True
+        else:
+            clipped = False
         return (w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(), iters,
-                status)
+                status, clipped)
 
-    def plan(self, x, ref, *, u_prev=None, z=None, iterations: int = 1) -> dict:
+    def plan(self, x, ref, *, u_prev=None, z=None, w: float = 0.0, iterations: int = 1) -> dict:
         """Solve the OCP from ``x`` without touching the controller's state.
 
-        A cold start (the state repeated along the horizon).  For ``"rti"``
-        ``iterations`` Gauss-Newton steps are taken (each re-linearising at
-        the previous result), converging to the NLP solution.
+        A cold start (the state repeated along the horizon), predicted with the
+        vertical wind ``w`` (m/s).  For ``"rti"`` ``iterations`` Gauss-Newton
+        steps are taken (each re-linearising at the previous result),
+        converging to the NLP solution.
 
         Returns
         -------
@@ -646,15 +885,15 @@ class MPCController:
         up = np.clip(up, self.lower, self.upper)
         v0 = up[self.inputs]
         zz = np.zeros(self.nz) if z is None else np.asarray(z, dtype=float)
-        a0, pv = self._params(x, v0, zz, x_ref, u_ref, P)
-        w, lx, lg = self._cold_guess(a0), np.zeros(self.nw), np.zeros(self.ng)
+        a0, pv = self._params(x, v0, zz, x_ref, u_ref, P, w)
+        sol, lx, lg = self._cold_guess(a0), np.zeros(self.nw), np.zeros(self.ng)
         total = 0
         for _ in range(max(1, int(iterations)) if self.solver == "rti" else 1):
-            w, lx, lg, it, status = self._solve(pv, v0, w, lx, lg)
+            sol, lx, lg, it, status, _ = self._solve(pv, v0, sol, lx, lg)
             total += it
-        X, U = self._unpack(w, u_ref)
+        X, U = self._unpack(sol, u_ref)
         return {"u": U[:, 0].copy(), "X": X, "U": U, "status": status, "iterations": total,
-                "cost": float(self._cost(w, pv))}
+                "cost": float(self._cost(sol, pv))}
 
     def _unpack(self, w, u_ref):
         X = np.column_stack([w[self._ia[k][:self.nx]] for k in range(self.N + 1)])
@@ -666,16 +905,23 @@ class MPCController:
     # the control law
     # ------------------------------------------------------------------
     def reset(self):
-        """Forget the warm start, integrators, last input, counters and timings."""
+        """Forget the warm start, integrators, last input, wind estimate, counters and timings."""
         self.z = np.zeros(self.nz)
         self.u_last = None
         self.k = 0
         self.fallbacks = 0
         self.fallback_log = []
+        self.failures = {"solver": 0, "nan": 0, "move": 0, "exception": 0, "injected": 0}
+        self.clipped = 0
+        self.saturated_refs = 0
+        self._warned_saturation = False
         self.solve_times = []
         self.solver_times = []
         self.iterations = []
         self.statuses = []
+        self.wind_estimates = []
+        self.w_hat = 0.0
+        self._x_prev = None
         self.last_solution = None
         self._last_u_ref = None
         self._w = self._lam_x = self._lam_g = None
@@ -690,16 +936,71 @@ class MPCController:
             return bool(inj(self.k, t, x))
         return self.k in inj
 
+    def _online_target(self, ref):
+        """``(x_ref, u_ref, P)`` in the loop: prepared (exact) targets, else the
+        reachable-set table, saturating an unreachable reference (warned once
+        per run, counted per sample)."""
+        key = tuple(np.round(np.asarray(ref, dtype=float), 12))
+        if key in self._ref_cache:
+            return self._ref_cache[key]
+        if key not in self._online_cache:
+            th, v0 = key
+            if abs(th - self.trim.theta) < 1e-12 and abs(v0 - self.trim.v0) < 1e-12:
+                self._online_cache[key] = (*self._target(key), False, key)
+            elif self.table is not None:
+                x_ref, u_ref, reached, sat = self.table.lookup(key)
+                self._online_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref), sat,
+                                           tuple(reached))
+            else:
+                try:
+                    self._online_cache[key] = (*self._target(key), False, key)
+                except UnreachableReference:
+                    if self._last_target is None:
+                        raise
+                    self._online_cache[key] = (*self._last_target[:3], True,
+                                               self._last_target[4])
+        entry = self._online_cache[key]
+        if entry[3]:
+            self.saturated_refs += 1
+            if not self._warned_saturation:
+                self._warned_saturation = True
+                r = entry[4]
+                warnings.warn(
+                    f"{self.name}: reference theta={math.degrees(key[0]):.3f} deg, "
+                    f"v0={key[1]:.4f} m/s is not reachable in steady state through the "
+                    f"{self.loop!r} loop of {self.cplant.params.name!r}; saturated to the "
+                    f"nearest reachable theta={math.degrees(r[0]):.3f} deg, v0={r[1]:.4f} m/s "
+                    "(counted in stats()['saturated_refs'])", RuntimeWarning, stacklevel=3)
+        self._last_target = entry
+        return entry[:3]
+
+    def _estimate_wind(self, x):
+        """Gauss-Newton fit of the wind to the last one-step prediction error."""
+        if not self.estimate_wind or self._x_prev is None:
+            return
+        wh = self.w_hat
+        W = np.diag(self.Q)
+        for _ in range(2):
+            xn, g = (np.asarray(m, dtype=float).ravel()
+                     for m in self._F_dw(self._x_prev, self._u_prev, wh))
+            den = float(g @ (W * g))
+            if not (np.all(np.isfinite(xn)) and np.isfinite(den) and den > 0):
+                return
+            wh = wh + float(g @ (W * (x - xn))) / den
+        if math.isfinite(wh):
+            self.w_hat = float(np.clip(wh, -_WIND_MAX, _WIND_MAX))
+
     def __call__(self, t, x, ref):
         t_start = time.perf_counter()
         x = np.asarray(x, dtype=float).ravel()
-        x_ref, u_ref, P = self._target(ref)
+        x_ref, u_ref, P = self._online_target(ref)
         self._last_u_ref = u_ref
+        self._estimate_wind(x)
         if self.u_last is None:                       # first sample: the actuators' state
             self.u_last = np.clip(x[4:6], self.lower, self.upper)
             self.u_last[self.held] = u_ref[self.held]
         v0 = self.u_last[self.inputs]
-        a0, pv = self._params(x, v0, self.z, x_ref, u_ref, P)
+        a0, pv = self._params(x, v0, self.z, x_ref, u_ref, P, self.w_hat)
         if self._w is None or not np.all(np.isfinite(self._w)):
             w0, lx0, lg0 = self._cold_guess(a0), np.zeros(self.nw), np.zeros(self.ng)
         else:
@@ -711,7 +1012,7 @@ class MPCController:
             t1 = time.perf_counter()
             self._last_status = "not solved"
             try:
-                w, lx, lg, iters, status = self._solve(pv, v0, w0, lx0, lg0)
+                w, lx, lg, iters, status, clipped = self._solve(pv, v0, w0, lx0, lg0, clip=True)
             finally:
                 t_solver = time.perf_counter() - t1
                 self.statuses.append(self._last_status)
@@ -722,15 +1023,24 @@ class MPCController:
             self._lam_g = self._shift_lam_g(lg)
         except Exception as exc:          # noqa: BLE001 - any failure falls back
             reason = f"{type(exc).__name__}: {exc}"
+            kind = (exc.kind if isinstance(exc, _StepFailure) else
+                    "injected" if isinstance(exc, _InjectedFailure) else "exception")
+            self.failures[kind] += 1
         if reason is not None:
-            u = self._fall_back(t, x, ref, reason)
+            u = self._fall_back(t, x, ref, reason, x_ref, u_ref)
         elif self.nz:
             self._integrate(x, x_ref, u)
         # the applied command always respects the box and the rate limits
-        u = np.clip(u, self.lower, self.upper)
+        proposed = np.asarray(u, dtype=float).copy()
+        proposed[self.held] = u_ref[self.held]
+        u = np.clip(proposed, self.lower, self.upper)
         u = np.clip(u, self.u_last - self.max_move, self.u_last + self.max_move)
         u[self.held] = u_ref[self.held]
+        if (reason is None and clipped) or np.any(np.abs(u - proposed) > _MOVE_TOL):
+            self.clipped += 1
         self.u_last = u.copy()
+        self._x_prev, self._u_prev = x.copy(), u.copy()
+        self.wind_estimates.append(self.w_hat)
         self.iterations.append(iters)
         self.solver_times.append(t_solver)
         self.k += 1
@@ -744,7 +1054,7 @@ class MPCController:
         if not np.any(sat):                       # conditional integration, as the LQR
             self.z = self.z + self.dt * (x[self.outputs] - x_ref[self.outputs])
 
-    def _fall_back(self, t, x, ref, reason):
+    def _fall_back(self, t, x, ref, reason, x_ref, u_ref):
         self.fallbacks += 1
         self.fallback_log.append({"k": self.k, "t": float(t), "reason": reason,
                                   "action": self.fallback})
@@ -754,6 +1064,9 @@ class MPCController:
         if self._lqr is not None:
             if self.nz:
                 self._lqr.z = self.z.copy()       # one integrator state for both laws
+            # the same (possibly saturated) target: no trim solve, no UnreachableReference
+            self._lqr._ref_cache[tuple(np.round(np.asarray(ref, dtype=float), 12))] = (
+                x_ref, u_ref)
             u = np.asarray(self._lqr(t, x, ref), dtype=float)
             if self.nz:
                 self.z = np.asarray(self._lqr.z, dtype=float).copy()
@@ -773,7 +1086,12 @@ class MPCController:
         """Solve-time statistics (ms) and iteration counts since ``reset()``.
 
         ``median_ms`` / ``p99_ms`` / ``max_ms`` are the wall time of whole
-        calls; ``solver_ms`` the same for the solver call alone.
+        calls; ``solver_ms`` the same for the solver call alone.  The
+        fallbacks by kind: ``solver_failures`` (solver status), ``nan_steps``
+        (non-finite solution), ``infeasible_moves`` (first move clearly
+        outside the limits), ``exceptions``, ``injected``; ``clipped`` counts
+        samples whose command was clipped into the limits, ``saturated_refs``
+        samples whose reference was saturated to the nearest reachable one.
         """
         def summ(a):
             a = np.asarray(a, dtype=float) * 1e3
@@ -792,7 +1110,14 @@ class MPCController:
                                "mean": float(np.mean(it)) if it.size else math.nan,
                                "max": int(it.max()) if it.size else 0,
                                "total": int(it.sum()) if it.size else 0},
-                "fallbacks": self.fallbacks, "compiled": self.compiled}
+                "fallbacks": self.fallbacks, "solver_failures": self.failures["solver"],
+                "nan_steps": self.failures["nan"], "infeasible_moves": self.failures["move"],
+                "exceptions": self.failures["exception"], "injected": self.failures["injected"],
+                "clipped": self.clipped, "saturated_refs": self.saturated_refs,
+                "wind_estimate": {"last": self.w_hat,
+                                  "max_abs": float(np.max(np.abs(self.wind_estimates)))
+                                  if self.wind_estimates else 0.0},
+                "compiled": self.compiled}
 
     def __repr__(self):
         return (f"MPCController(loop={self.loop!r}, solver={self.solver!r}, qpsol={self.qpsol!r}, "

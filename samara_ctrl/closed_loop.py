@@ -145,6 +145,9 @@ class ClosedLoopResult:
         Samples where the controller reported a fallback.
     wall_time : float
         Whole run (s).
+    stats : dict
+        The controller's ``stats()`` after the run (empty if it has none):
+        for the MPC the fallbacks by kind, ``clipped``, ``saturated_refs``.
     """
 
     response: ct.TimeResponseData
@@ -156,6 +159,7 @@ class ClosedLoopResult:
     wall_time: float
     controller: str = ""
     notes: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
@@ -260,4 +264,5 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         title=f"{cplant.params.name}: sampled-data closed loop at {1 / dt:g} Hz")
     return ClosedLoopResult(resp, np.asarray(ts), np.asarray(us).T, np.asarray(rs).T,
                             np.asarray(times), int(getattr(controller, "fallbacks", 0)), wall,
-                            getattr(controller, "name", type(controller).__name__))
+                            getattr(controller, "name", type(controller).__name__),
+                            stats=dict(controller.stats()) if hasattr(controller, "stats") else {})

@@ -29,8 +29,9 @@ import numpy as np
 
 from samara_ctrl.closed_loop import gust_one_minus_cos, no_gust, simulate_closed_loop
 
-__all__ = ["SCENARIOS", "DEFAULT_LOOP", "OpenLoop", "make_controller", "run_scenario",
-           "scenario_reference"]
+__all__ = ["SCENARIOS", "DEFAULT_LOOP", "SCENARIO_CHANNEL", "LOOP_CHANNELS", "ScenarioLoopError",
+           "OpenLoop", "make_controller", "run_scenario", "scenario_reference",
+           "check_scenario_loop"]
 
 SCENARIOS = ("heave-step", "pitch-step", "gust")
 DEFAULT_LOOP = {"heave-step": "heave", "pitch-step": "pitch", "gust": "mimo"}
@@ -40,6 +41,35 @@ PITCH_STEP = math.radians(5.0)
 PITCH_TOL = math.radians(0.5)
 HEAVE_FACTOR = 0.9
 HEAVE_TOL = 0.02
+#: The output each step scenario judges (the gust judges both).
+SCENARIO_CHANNEL = {"heave-step": ("v0",), "pitch-step": ("theta",), "gust": ("theta", "v0")}
+#: The outputs each loop tracks, and through which inputs.
+LOOP_CHANNELS = {"pitch": (("theta",), "psi"), "heave": (("v0",), "cd0"),
+                 "heave-psi": (("v0",), "psi"), "mimo": (("theta", "v0"), "psi and cd0")}
+
+
+class ScenarioLoopError(ValueError):
+    """A loop that does not act on the channel a scenario judges."""
+
+
+def check_scenario_loop(scenario: str, loop: str) -> None:
+    """Refuse a loop that tracks none of the outputs the scenario's criteria judge.
+
+    Raises
+    ------
+    ScenarioLoopError
+        Naming the scenario, its channel, the loop and what the loop tracks.
+    """
+    if loop not in LOOP_CHANNELS:
+        raise ValueError(f"unknown loop {loop!r}; use one of {tuple(LOOP_CHANNELS)}")
+    judged = SCENARIO_CHANNEL[scenario]
+    tracked, through = LOOP_CHANNELS[loop]
+    if not set(judged) & set(tracked):
+        fits = [name for name, (out, _) in LOOP_CHANNELS.items() if set(out) & set(judged)]
+        raise ScenarioLoopError(
+            f"loop {loop!r} does not act on the {scenario!r} scenario's channel "
+            f"{' and '.join(judged)}: {loop!r} tracks {' and '.join(tracked)} through {through}, "
+            f"so the criteria could only fail; use --loop {' or '.join(fits)}")
 
 
 class OpenLoop:
@@ -59,9 +89,16 @@ class OpenLoop:
 
 
 def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, solver=None):
-    """Build ``open``, ``lqr`` or ``mpc`` for ``loop``."""
+    """Build ``open``, ``lqr`` or ``mpc`` for ``loop``.
+
+    The feedback controllers refuse an actuator box that excludes the trim
+    input (:class:`~samara_ctrl.controllers.mpc.ActuatorRangeError`).
+    """
     if kind == "open":
         return OpenLoop(cplant, trim)
+    if kind in ("lqr", "mpc"):
+        from samara_ctrl.controllers.mpc import check_actuator_range
+        check_actuator_range(cplant, trim)
     if kind == "lqr":
         from samara_ctrl.controllers import design_lqr
         return design_lqr(cplant, loop, dt=dt, trim=trim)
@@ -140,6 +177,14 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
                  t_end: float = 4.0, dt: float = 0.02, solver=None) -> dict:
     """Run one scenario and evaluate its criteria.
 
+    Raises
+    ------
+    ScenarioLoopError
+        If ``loop`` tracks none of the outputs the scenario judges (e.g.
+        ``pitch-step`` with ``heave``).
+    ActuatorRangeError
+        If an actuator box excludes the specimen's trim input.
+
     Returns
     -------
     dict
@@ -158,6 +203,7 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     cplant = controlled_plant(spec)
     tr = do_trim(cplant.params)
     loop = loop or DEFAULT_LOOP[scenario]
+    check_scenario_loop(scenario, loop)                              # before any trim
     ref, target = scenario_reference(scenario, cplant, tr, loop)     # raises before simulating
     gust = gust_one_minus_cos(T_STEP, 0.4, 0.5) if scenario == "gust" else no_gust()
     ctrl = make_controller(controller, cplant, loop, tr, dt=dt, solver=solver)
@@ -174,6 +220,9 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         "peak_deviation": _peak_dev(res, tr),
         "input_limit_violation": _limits_violation(cplant, res),
         "fallbacks": int(res.fallbacks),
+        "controller_stats": {k: v for k, v in res.stats.items()
+                             if k in ("solver_failures", "nan_steps", "infeasible_moves",
+                                      "exceptions", "clipped", "saturated_refs")},
         "solve_time_ms": {"median": float(np.median(st)), "p99": float(np.percentile(st, 99)),
                           "max": float(np.max(st))},
         "real_time_factor": res.real_time_factor,
