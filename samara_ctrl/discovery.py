@@ -41,7 +41,8 @@ from scipy.optimize import least_squares
 
 from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
 
-__all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE"]
+__all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE", "AT_BOUND_TOL",
+           "MAX_STEADY_FOLDS"]
 
 #: Candidate effects and the model parameter (or input) each one adds.
 CANDIDATES = {"none": None, "lev_lift": "k_lev", "roll_offset": "psi0", "seed_drag": "cds",
@@ -53,6 +54,12 @@ CANDIDATES = {"none": None, "lev_lift": "k_lev", "roll_offset": "psi0", "seed_dr
 #: Kass-Raftery scale).
 SELECTION_RULE = {"delta_bic_max": -10.0, "holdout_improvement_min": 0.25,
                   "indistinguishable_within": 0.10, "indistinguishable_bic": 6.0}
+#: A fitted parameter within this fraction of its search range of a bound is
+#: reported at the bound (``at_bound`` in the result and words in the verdict).
+AT_BOUND_TOL = 1e-6
+#: Steady rows: leave one row out up to this many rows; more rows are split
+#: into this many interleaved folds (the cost grows as folds x rows).
+MAX_STEADY_FOLDS = 20
 _UP_NAMES = tuple(INPUTS) + tuple(PARAM_NAMES)
 #: Optimiser scale of each fitted initial-state offset (rad, rad/s, rad/s, m/s).
 _X0_SCALE = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
@@ -70,6 +77,20 @@ def noise_estimate(y: np.ndarray) -> float:
     d2 = np.diff(np.asarray(y, dtype=float), 2)
     mad = np.median(np.abs(d2 - np.median(d2)))
     return float(1.4826 * mad / math.sqrt(6.0))
+
+
+def _bound_hits(names, values, bounds):
+    """Entries of ``values`` within :data:`AT_BOUND_TOL` of the search range of a bound.
+
+    ``names`` are labels, ``bounds`` ``(lower, upper)`` pairs (SI)."""
+    hits = []
+    for nm, v, (lo, hi) in zip(names, values, bounds):
+        tol = AT_BOUND_TOL * (hi - lo)
+        for side, lim in (("lower", lo), ("upper", hi)):
+            if abs(v - lim) <= tol:
+                hits.append({"parameter": nm, "estimate": float(v), "bound": side,
+                             "limit": float(lim)})
+    return hits
 
 
 @functools.lru_cache(maxsize=64)
@@ -127,11 +148,15 @@ class FitResult:
     success: bool
     message: str
     nuisance: list = field(default_factory=list)
+    #: Fitted parameters at (within :data:`AT_BOUND_TOL` of) a bound of the search
+    #: range: ``[{"parameter", "estimate", "bound": "lower"|"upper", "limit"}]``.
+    at_bound: list = field(default_factory=list)
 
     def to_dict(self):
         return {"name": self.name, "parameters": self.parameters, "stderr": self.stderr,
                 "correlation": self.correlation, "chi2": self.chi2, "n": self.n, "k": self.k,
-                "bic": self.bic, "success": self.success, "message": self.message}
+                "bic": self.bic, "success": self.success, "message": self.message,
+                "at_bound": self.at_bound}
 
 
 class Discovery:
@@ -371,9 +396,12 @@ class Discovery:
             for b in range(a + 1, ng):
                 den = math.sqrt(max(cov[a, a] * cov[b, b], 1e-300))
                 corr[f"{names[a]}~{names[b]}"] = float(cov[a, b] / den)
+        hits = _bound_hits(names, [vals[nm] for nm in names],
+                           [self._bounds[nm] for nm in names])
         return FitResult(name, {kk: float(v) for kk, v in vals.items()},
                          {nm: float(s) for nm, s in zip(names, sd)}, corr, chi2, n, k,
-                         chi2 + k * math.log(max(n, 1)), bool(sol.success), sol.message, nu)
+                         chi2 + k * math.log(max(n, 1)), bool(sol.success), sol.message, nu,
+                         hits)
 
     def _residuals(self, fit, data, masks):
         """Per-flight, per-channel residual arrays (model - data) of a fitted model."""
@@ -483,6 +511,8 @@ class Discovery:
             raise ValueError("specimens= and sigma= apply to steady rows only; transient "
                              "flights are of the one specimen given to Discovery and their "
                              "noise is estimated from the data")
+        from samara_ctrl.flightdata import check_flights
+        check_flights(flights, self.base)
         data = self._prepare(flights)
         all_masks = [np.ones(len(fd.t), bool) for fd in data]
         if len(data) >= 2:
@@ -620,10 +650,17 @@ class Discovery:
                 corr[f"{la}~{lb}"] = float(cov[a, b] / den)
         msg = fr["message"] + (f"; at bound: {[prob.label(b) for b in fr['at_bound']]}"
                                if fr["at_bound"] else "")
-        return FitResult(name, params, stderr, corr, rss, n, k, bic, fr["success"], msg)
+        _, _, lo, hi, _ = prob.layout(self._extra(name), sorted(set(prob.groups.tolist())))
+        hits = _bound_hits([labels[j] for j in free], [v[j] for j in free],
+                           [(lo[j], hi[j]) for j in free])
+        return FitResult(name, params, stderr, corr, rss, n, k, bic, fr["success"], msg,
+                         at_bound=hits)
 
     def _fit_steady(self, rows, specimens, sigma, t0):
+        from samara_ctrl.flightdata import check_flights
         prob = self._steady_problem(rows, specimens, sigma)
+        row_specs = [prob.specs[g] for g in prob.groups]
+        check_flights(rows, self.base, row_specs)
         G, n_rows = len(prob.specs), len(rows)
         every = np.arange(n_rows)
         n_obs = int(prob.mask.sum())
@@ -638,8 +675,13 @@ class Discovery:
                     f"parameter needs at least 2 such specimens (one to fit it while another "
                     f"is held out); measure theta, phi_dot and v0")
         else:
-            folds = [np.array([i]) for i in range(n_rows)]
-            self.holdout_ = f"leave one row out ({n_rows} rows)"
+            if n_rows <= MAX_STEADY_FOLDS:
+                folds = [np.array([i]) for i in range(n_rows)]
+                self.holdout_ = f"leave one row out ({n_rows} rows)"
+            else:
+                folds = [every[k::MAX_STEADY_FOLDS] for k in range(MAX_STEADY_FOLDS)]
+                self.holdout_ = (f"{MAX_STEADY_FOLDS} interleaved folds of {n_rows} rows "
+                                 f"(leave one fold out)")
             if n_rows < 2 or n_obs - int(prob.mask.sum(axis=1).max()) <= 3:
                 raise ValueError(
                     f"steady data: {n_rows} row(s) with {n_obs} measured values of one specimen "
@@ -773,6 +815,14 @@ class Discovery:
         self.candidates_ = fits
         self.scores_ = scores
         self.final_ = fits[self.effect_]
+        self.at_bound_ = list(self.final_.at_bound)
+        if self.at_bound_:
+            what = ", ".join(f"{h['parameter']} = {h['estimate']:.4g} (its {h['bound']} bound "
+                             f"{h['limit']:g})" for h in self.at_bound_)
+            self.verdict_ += (f"; caution: estimate(s) at a bound of the search range: {what}; "
+                              f"the data ask for more than the model allows there (wrong units, "
+                              f"wrong specimen or missing physics?), so these are not "
+                              f"measurements")
         self.gap_before_ = scores["none"]["gap"]
         self.gap_after_ = scores[self.effect_]["gap"]
 
@@ -903,6 +953,7 @@ class Discovery:
         return {
             "effect": self.effect_, "verdict": self.verdict_,
             "indistinguishable_from": self.indistinguishable_,
+            "at_bound": self.at_bound_,
             "parameters": params, "effect_parameter": extra,
             "correlation": fr.correlation,
             "gap_before": self.gap_before_, "gap_after": self.gap_after_,
@@ -915,6 +966,8 @@ class Discovery:
             "candidates": [{"name": n, "score": s["holdout_chi2"], "delta_bic": s["delta_bic"],
                             "holdout_improvement": s["holdout_improvement"], "gap": s["gap"],
                             "parameters": s["parameters"],
+                            "at_bound": [h["parameter"] for h in self.candidates_[n].at_bound]
+                            if n in self.candidates_ else [],
                             **({"identifiable": False, "note": s["note"]}
                                if s.get("identifiable") is False else {})}
                            for n, s in self.scores_.items()],
