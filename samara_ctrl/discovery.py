@@ -22,6 +22,16 @@ steady rows (measured equilibria, CSV without ``t``; see
 6. reports the **gap** (normalised RMS per channel, held-out) before and
    after.
 
+Before any fit the data are checked against the specimen
+(:func:`samara_ctrl.flightdata.check_flights`): a channel in a foreign unit
+(rev/s, rpm, degrees, cm/s ... by its magnitude against the specimen's trim),
+a frozen channel, a flight or row given twice, or steady rows that are not
+equilibria are refused with a :class:`~samara_ctrl.flightdata.FlightDataError`.
+A fitted parameter that ends at a bound of its search range is listed in
+``at_bound`` (result and report) and named in the verdict.  More than
+:data:`MAX_STEADY_FOLDS` steady rows of one specimen are held out in that many
+interleaved folds (leave one row out would cost folds x rows trims).
+
 Fits use the compiled model in CVODES with forward sensitivities built from
 the model's own AD Jacobians (``dS/dt = f_x S + f_p``), not finite
 differences.
@@ -186,6 +196,9 @@ class Discovery:
     params_ : SamaraParams or dict
         The augmented (or recalibrated baseline) plant parameters; for steady
         rows of several specimens a dict of them by specimen name.
+    at_bound_ : list of dict
+        The selected fit's parameters at a bound of the search range (see
+        :meth:`report`); empty when every estimate is inside.
     """
 
     def __init__(self, spec, candidates=None, *, progress: bool = False,
@@ -494,6 +507,11 @@ class Discovery:
             No flights; a mix of steady and transient data; too few steady
             values to test an effect; ``specimens`` or ``sigma`` with
             transient flights; a time-varying ``psi`` or a ``cd0`` input.
+        FlightDataError
+            (a ValueError) A channel whose magnitude against the specimen's
+            trim shows a foreign unit, a frozen channel, a flight or row
+            given twice, a steady row far from any equilibrium
+            (:func:`samara_ctrl.flightdata.check_flights`).
         """
         t0 = time.perf_counter()
         self._pred = {}
@@ -945,8 +963,13 @@ class Discovery:
 
     # ------------------------------------------------------------------
     def report(self) -> dict:
-        """JSON-ready summary (keys ``effect``, ``parameters``, ``gap_before``,
-        ``gap_after``, ``candidates``, ``localisation`` and more)."""
+        """JSON-ready summary (keys ``effect``, ``verdict``, ``at_bound``,
+        ``parameters``, ``gap_before``, ``gap_after``, ``candidates``,
+        ``localisation`` and more).
+
+        ``at_bound`` lists the selected fit's parameters at a bound of the
+        search range (``parameter``, ``estimate``, ``bound`` "lower"/"upper",
+        ``limit``); each candidate's entry lists the names of its own."""
         extra = CANDIDATES[self.effect_]
         fr = self.final_
         params = {k: {"estimate": v, "stderr": fr.stderr.get(k)} for k, v in fr.parameters.items()}

@@ -64,7 +64,27 @@ line (or lines) and the problem:
   when the fit is conclusive); factors near 2 pi, 180/pi, 100, 1000, -1 ...
   are named (rev/s, degrees, cm, mm, sign convention);
 * ``v0 > 0`` on every sample (or on a steady row), or ``z`` rising while
-  ``v0`` is absent: the model's convention is ``v0 < 0`` descending.
+  ``v0`` is absent: the model's convention is ``v0 < 0`` descending;
+* a frozen sensor: a transient channel constant on every sample, or stuck at
+  one value for at least :data:`MIN_SAMPLES` and half of the samples; a
+  steady column with one value in all of at least 3 rows;
+* a steady file (no ``t``) whose rows at one input setting drift smoothly
+  (at least :data:`STEADY_DRIFT_MIN_ROWS` rows, block means more than
+  :data:`STEADY_DRIFT_Z` standard errors of the row-to-row noise apart): the
+  samples of a flight that lost its ``t`` column, not repeated equilibria.
+
+Checks against the specimen
+---------------------------
+The readers do not know the specimen; :func:`check_flights`, run by
+:meth:`samara_ctrl.discovery.Discovery.fit` before any fit, adds what needs
+it: :func:`check_against_trim` compares each channel's robust magnitude
+(median of the second half of a flight, median over a file's steady rows)
+with the specimen's trim and refuses one nearer a unit factor of
+:data:`UNIT_FACTORS` (rev/s, rpm, deg/s, degrees, cm/s, mm/s, cm, mm) than
+1, naming the unit and the conversion; steady rows far from any equilibrium
+of the specimen (:data:`STEADY_ROW_BAND`) are refused; and
+:func:`check_duplicates` refuses a flight or row given twice, naming both
+sources.
 
 Synthetic flights and the default effect sizes
 ----------------------------------------------
@@ -1129,7 +1149,8 @@ def read_data_csv(path) -> list:
     A header with ``t`` is a transient flight (:func:`read_flight_csv`);
     without ``t`` it is steady data, one row per measured equilibrium
     (:func:`read_steady_csv`).  A file without ``t`` whose header names a
-    transient-only channel (``theta_dot``, ``phi``, ``z``) is an error: a
+    transient-only channel (``theta_dot``, ``phi``, ``z``), or whose rows at one
+    input setting drift smoothly like the samples of a flight, is an error: a
     flight that lost its time column, not steady data.
 
     Returns
