@@ -83,6 +83,16 @@ def noise_estimate(y: np.ndarray) -> float:
     ``1.4826 MAD(y[k+1] - 2 y[k] + y[k-1]) / sqrt(6)``: smooth signal
     content cancels in the second difference, white noise of RMS s gives a
     difference of RMS s sqrt(6).
+
+    Parameters
+    ----------
+    y : array_like
+        Samples of one channel (uniformly spaced).
+
+    Returns
+    -------
+    float
+        Noise RMS, in the unit of ``y``.
     """
     d2 = np.diff(np.asarray(y, dtype=float), 2)
     mad = np.median(np.abs(d2 - np.median(d2)))
@@ -180,6 +190,8 @@ class Discovery:
         Effects to test (default all of :data:`CANDIDATES`).
     progress : bool
         Print progress to stderr.
+    n_nodes : int, optional
+        Quadrature nodes of the model along the wing (default the plant's).
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -1080,6 +1092,11 @@ class Discovery:
         One panel per channel, every flight overlaid, the three phases shaded and the
         +-1 noise band drawn; the legend gives each channel's RMS ratio and the title the
         worst equation of motion.  Steady data: the baseline bars of :meth:`plot`.
+
+        Parameters
+        ----------
+        fig : matplotlib Figure, optional
+            With one axis per channel; default a new figure.
         """
         import matplotlib.pyplot as plt
 

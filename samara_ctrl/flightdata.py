@@ -439,7 +439,20 @@ def _write_csv(path, columns, rows, overwrite):
 
 
 def write_steady_csv(rows, path, *, overwrite: bool = False) -> Path:
-    """Write steady rows (``Flight`` with ``t=None``, all with the same columns)."""
+    """Write steady rows (``Flight`` with ``t=None``, all with the same columns).
+
+    Parameters
+    ----------
+    rows : iterable of Flight
+        Steady rows, all with the same columns.
+    path : str or Path
+    overwrite : bool, optional
+        Replace an existing file (default False).
+
+    Returns
+    -------
+    Path
+    """
     rows = list(rows)
     if not rows:
         raise ValueError("write_steady_csv needs at least one row")
@@ -1153,6 +1166,11 @@ def read_data_csv(path) -> list:
     input setting drift smoothly like the samples of a flight, is an error: a
     flight that lost its time column, not steady data.
 
+    Parameters
+    ----------
+    path : str or Path
+        CSV file (opened read-only).
+
     Returns
     -------
     list of Flight
@@ -1375,6 +1393,8 @@ def effect_signature(spec, effect: str, size=None, *, t_end: float = 1.5, rate_h
 
     Parameters
     ----------
+    spec, effect, size, t_end, rate_hz, x0, with_position, psi, cd0
+        As in :func:`generate_flight`.
     channels : iterable of str, optional
         Channels to report (default every sampled state).
 
