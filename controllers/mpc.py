@@ -58,8 +58,9 @@ Robustness under sustained disturbances (issue #15):
 
 * the prediction carries the vertical wind as a parameter, estimated each
   sample from the last one-step prediction error (a Gauss-Newton fit of
-  ``w`` through the stage map, ``estimate_wind=True``): under a sustained
-  wind step the plan predicts what the plant does;
+  ``w`` through the stage map, ``estimate_wind``; on by default for the
+  single-input loops): under a sustained wind step the plan predicts what
+  the plant does;
 * a failed solve (solver status, exception, non-finite solution, a first
   move clearly outside the limits, or an injected failure) never reaches
   the plant: the controller falls back (``fallback="lqr"``, the default,
@@ -435,9 +436,13 @@ class MPCController:
         On a failed solve: apply the LQR of the same loop
         (:func:`~samara_ctrl.controllers.lqr.design_lqr`, the default), or
         hold the last applied input.
-    estimate_wind : bool
+    estimate_wind : bool, optional
         Estimate the vertical wind from the one-step prediction error and
-        use it in the prediction (default True).
+        use it in the prediction.  Default: on for the single-input loops,
+        off for ``"mimo"`` - there, knowing a wind that makes the v0
+        reference unreachable, the v0-dominated cost trades theta for v0
+        (measured in ``benchmarks/bench_mpc_wind.py``: +3 m/s step, peak
+        dtheta 42 deg with the estimate, 28 deg without, LQR 28 deg).
     inject_failure_at : set of int or callable, optional
         Test hook: sample indices (counted from ``reset()``) whose solve is
         declared failed, or ``fn(k, t, x) -> bool``.
@@ -466,7 +471,7 @@ class MPCController:
                  solver: str = DEFAULT_SOLVER, weights: dict | None = None, trim=None,
                  rate_limits=None, substeps: int = 2, integral: bool = True,
                  qpsol: str | None = None, max_iter: int | None = None, fallback: str = "lqr",
-                 estimate_wind: bool = True, inject_failure_at=None, codegen: bool = True, cflags: str = "-O1",
+                 estimate_wind: bool | None = None, inject_failure_at=None, codegen: bool = True, cflags: str = "-O1",
                  threads: int = 1, solver_options: dict | None = None, name: str | None = None):
         from samara_ctrl.plant import trim as do_trim
 
@@ -510,7 +515,7 @@ class MPCController:
         self.solver_options = dict(solver_options or {})
         self.trim = trim if trim is not None else do_trim(cplant.params)
         check_actuator_range(cplant, self.trim)
-        self.estimate_wind = bool(estimate_wind)
+        self.estimate_wind = (loop != "mimo") if estimate_wind is None else bool(estimate_wind)
         self.outputs, self.inputs = (list(v) for v in _CHANNELS[loop])
         self.held = [i for i in (0, 1) if i not in self.inputs]
         base = dict(DEFAULT_MPC_SCALES, **(MIMO_SCALES if loop == "mimo" else {}))
@@ -946,7 +951,9 @@ class MPCController:
         if key not in self._online_cache:
             th, v0 = key
             if abs(th - self.trim.theta) < 1e-12 and abs(v0 - self.trim.v0) < 1e-12:
-                self._online_cache[key] = (*self._target(key), False, key)
+                x_ref, u_ref = self.cplant.equilibrium(self.trim)      # the design point
+                self._online_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref),
+                                           False, key)
             elif self.table is not None:
                 x_ref, u_ref, reached, sat = self.table.lookup(key)
                 self._online_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref), sat,

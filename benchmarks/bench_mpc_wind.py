@@ -1,0 +1,118 @@
+"""MPC under sustained vertical wind steps: prints measured figures, asserts nothing.
+
+For each loop (pitch, mimo) and wind step (+-2, +-3 m/s at t = 0.5 s, a
+2.5 s run on the Norberg specimen at 50 Hz), open loop, the LQR of the loop
+and the default MPC (RTI + hpipm, LQR fallback, wind estimate for the
+single-input loops; for mimo also the variant with the estimate, "+wind")
+are run in the same process, and for each:
+
+* peak and RMS theta deviation from the trim (deg), peak v0 deviation (m/s);
+* samples whose applied command leaves the box or breaks the rate limit
+  (``rate * dt`` per sample, from the trim input at t = 0);
+* MPC fallbacks by kind, clipped commands, the final wind estimate;
+* per-step controller time median / p99 (ms).
+
+The 1-minute load average (``uptime``) is printed with the figures.
+
+Run:  python benchmarks/bench_mpc_wind.py [--loops pitch mimo] [--amps 3 -3 2 -2] [--t-end 2.5]
+"""
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+
+
+def _uptime():
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "load average %.2f, %.2f, %.2f" % os.getloadavg()
+
+
+def _violations(cp, res, tr, dt):
+    lo = np.array([cp.servo.lower, cp.drag.lower])[:, None]
+    hi = np.array([cp.servo.upper, cp.drag.upper])[:, None]
+    mm = np.array([cp.servo.rate_limit, cp.drag.rate_limit])[:, None] * dt
+    u = res.u_samples
+    box = int(np.sum(np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=0)))
+    moves = np.abs(np.diff(np.column_stack([[tr.psi, tr.cd0], u]), axis=1))
+    rate = int(np.sum(np.any(moves > mm + 1e-9, axis=0)))
+    return box, rate
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--loops", nargs="+", default=["pitch", "mimo"],
+                    choices=["pitch", "heave", "mimo"])
+    ap.add_argument("--amps", nargs="+", type=float, default=[3.0, -3.0, 2.0, -2.0])
+    ap.add_argument("--t-end", type=float, default=2.5)
+    args = ap.parse_args(argv)
+
+    from samara_ctrl.closed_loop import gust_step, simulate_closed_loop
+    from samara_ctrl.controllers import controlled_plant, design_lqr
+    from samara_ctrl.controllers.mpc import MPCController
+    from samara_ctrl.plant import trim
+    from samara_ctrl.scenarios import OpenLoop
+
+    cp = controlled_plant("norberg")
+    tr = trim(cp.params)
+    dt = 0.02
+    print(f"== wind steps at t = 0.5 s on 'norberg', {args.t_end:g} s at {1 / dt:g} Hz "
+          f"({os.cpu_count()} CPUs) ==")
+    print(f"before: {_uptime()}")
+    summary = []
+    for loop in args.loops:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # saturation warnings are counted below
+            mpc = MPCController(cp, loop, dt=dt, trim=tr)
+        ctrls = [OpenLoop(cp, tr), design_lqr(cp, loop, dt=dt, trim=tr), mpc]
+        if not mpc.estimate_wind:                # the non-default variant, for comparison
+            ctrls.append(MPCController(cp, loop, dt=dt, trim=tr, estimate_wind=True,
+                                       name=mpc.name + "+wind"))
+        print(f"\nloop {loop!r}:")
+        print(f"  {'wind':>5s} {'controller':24s} {'dtheta pk':>9s} {'rms':>6s} {'dv0 pk':>7s} "
+              f"{'box/rate viol':>13s} {'fallbacks (solver/nan/move)':>28s} {'clipped':>7s} "
+              f"{'w_hat':>6s} {'ms med/p99':>12s}")
+        for amp in args.amps:
+            gust = gust_step(0.5, amp)
+            peaks = {}
+            for c in ctrls:
+                try:
+                    res = simulate_closed_loop(cp, c, args.t_end, dt=dt, trim=tr, gust=gust)
+                except RuntimeError as exc:
+                    print(f"  {amp:+5.1f} {c.name:24s} run failed: {exc}")
+                    continue
+                dth = np.degrees(res.response.states[0] - tr.theta)
+                pk, rms = float(np.max(np.abs(dth))), float(np.sqrt(np.mean(dth ** 2)))
+                dv = float(np.max(np.abs(res.response.states[3] - tr.v0)))
+                box, rate = _violations(cp, res, tr, dt)
+                peaks[c.name] = pk
+                st = res.stats
+                if st:
+                    fb = (f"{res.fallbacks} ({st['solver_failures']}/{st['nan_steps']}/"
+                          f"{st['infeasible_moves']})")
+                    extra = f"{st['clipped']:7d} {st['wind_estimate']['last']:+6.2f}"
+                else:
+                    fb, extra = f"{res.fallbacks}", f"{'':7s} {'':6s}"
+                ms = res.solve_times * 1e3
+                print(f"  {amp:+5.1f} {c.name:24s} {pk:9.2f} {rms:6.2f} {dv:7.3f} "
+                      f"{box:6d}/{rate:<6d} {fb:>28s} {extra} "
+                      f"{np.median(ms):5.2f}/{np.percentile(ms, 99):<6.2f}")
+            lq = next((n for n in peaks if n.startswith("lqr")), None)
+            if lq and mpc.name in peaks:
+                summary.append((loop, amp, peaks[mpc.name], peaks[lq]))
+    print("\nMPC peak theta deviation vs the LQR's (same run):")
+    for loop, amp, m, lq in summary:
+        verdict = "no worse" if m <= lq + 1e-6 else "WORSE"
+        print(f"  {loop:6s} {amp:+5.1f} m/s: MPC {m:6.2f} deg, LQR {lq:6.2f} deg -> {verdict}")
+    print(f"after: {_uptime()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
