@@ -210,11 +210,16 @@ UNIT_FACTORS = {
     "z": ((100.0, "cm", "/ 100"), (1000.0, "mm", "/ 1000")),
 }
 #: A steady table with at least this many rows at one input setting is tested
-#: for a smooth drift (rows of a flight that lost its ``t`` column).
-STEADY_DRIFT_MIN_ROWS = MIN_SAMPLES
-#: Drift statistic above which such rows are refused (block means in units of
-#: their standard error from the row-to-row noise; about 1 for repeated
-#: equilibria, tens for a transient).
+#: for a smooth drift (rows of a flight that lost its ``t`` column; a flight of
+#: the shortest span, 0.5 s, at 100 Hz has 51).
+STEADY_DRIFT_MIN_ROWS = 40
+#: Drift statistic above which such rows are refused: the largest deviation of
+#: the mean of a quarter of the rows from the mean of all, in standard errors
+#: of the row-to-row noise (from second differences).  Repeated equilibria
+#: (white scatter, 40-151 rows): at most 5.8 in 10^5 draws per channel; the
+#: rows of a 0.5-1.5 s transient at 1-5 % noise: 10.5 and more (411 for the
+#: paper's case 2 at 1 %); a flight that starts at trim is rows of one
+#: equilibrium, and is read as such.
 STEADY_DRIFT_Z = 8.0
 #: A steady row is an equilibrium of the specimen when its ``phi_dot`` is within
 #: this factor of the trim at its ``psi`` and ``|v0|`` below this factor times the
@@ -593,11 +598,11 @@ def _check_angles(path, cols, lines):
 
 
 def _noise_rms(y):
-    """White-noise RMS from second differences (as :func:`samara_ctrl.discovery.noise_estimate`)."""
+    """White-noise RMS from second differences, ``std(y[k+1] - 2 y[k] + y[k-1]) / sqrt(6)``
+    (smooth content cancels; the plain std is a tighter estimate than a MAD for the
+    few rows of a steady table)."""
     d2 = np.diff(np.asarray(y, dtype=float), 2)
-    if d2.size == 0:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    return float(np.std(d2) / math.sqrt(6.0)) if d2.size else 0.0
 
 
 def _longest_run(y):

@@ -225,8 +225,10 @@ def test_estimates_inside_the_range_are_not_flagged():
 # a flight without its t column is not steady data
 # ---------------------------------------------------------------------------
 
-def test_flight_without_t_is_not_read_as_151_equilibria(tmp_path):
-    fl = generate_flight("norberg")                  # 1.5 s at 100 Hz: 151 samples
+@pytest.mark.parametrize("kw,n", [({}, 151),                       # 1.5 s at 100 Hz
+                                  ({"t_end": 0.5, "x0": [0, 0, 0, 0], "noise": 0.05}, 51)])
+def test_flight_without_t_is_not_read_as_equilibria(tmp_path, kw, n):
+    fl = generate_flight("norberg", **kw)
     keep = {k: v for k, v in fl.channels.items() if k != "theta_dot"}
     path = tmp_path / "no_t.csv"
     write_steady_csv([Flight(t=None, channels={k: v[i] for k, v in keep.items()},
@@ -235,7 +237,7 @@ def test_flight_without_t_is_not_read_as_151_equilibria(tmp_path):
     with pytest.raises(FlightDataError) as exc:
         read_data_csv(path)
     msg = str(exc.value)
-    assert msg.startswith(f"{path}, lines 2-152: no 't' column, but its 151 rows at psi = 0")
+    assert msg.startswith(f"{path}, lines 2-{n + 1}: no 't' column, but its {n} rows at psi = 0")
     assert "drift smoothly" in msg and "the samples of a flight; add its time column 't'" in msg
 
 
@@ -256,8 +258,8 @@ def test_many_repeated_equilibria_are_still_steady(tmp_path):
     """Rows at one psi that scatter (no drift) are equilibria, however many; a long table
     is split into a bounded number of folds."""
     path = tmp_path / "many.csv"
-    write_steady_csv(generate_steady("norberg", psi=[0.0] * 30 + PSI, seed=3), path)
+    write_steady_csv(generate_steady("norberg", psi=[0.0] * 45 + PSI, seed=3), path)
     rows = read_data_csv(path)
-    assert len(rows) == 35 and all(r.is_steady for r in rows)
+    assert len(rows) == 50 and all(r.is_steady for r in rows)
     d = Discovery("norberg", candidates=["none"]).fit(rows)
-    assert d.holdout_ == f"{MAX_STEADY_FOLDS} interleaved folds of 35 rows (leave one fold out)"
+    assert d.holdout_ == f"{MAX_STEADY_FOLDS} interleaved folds of 50 rows (leave one fold out)"
