@@ -123,7 +123,7 @@ def cmd_simulate(args):
     x = resp.states
     k = int(np.argmin(x[3]))
     print(f"Simulated {p.name!r} for {args.t_end:g} s from x0={args.x0 or [0, 0, 0, 0]}:")
-    print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.3f} s")
+    print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.4g} s")
     print(f"  final: theta={math.degrees(x[0, -1]):.3f} deg, phi_dot={x[2, -1] / (2 * math.pi):.3f} "
           f"rev/s, v0={x[3, -1]:.4f} m/s")
     if tr is not None:
