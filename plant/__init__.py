@@ -7,7 +7,7 @@ Installed as ``samara_ctrl.plant`` (the repository folder is ``plant/``).
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, STATES_WITH_POSITION, get_model
 from .params import SamaraParams, SpecimenError, load_specimen_toml
 from .specimens import CATALOGUE, DEFAULT_SPECIMEN, catalogue, infer_chord, specimen, specimen_info
-from .trim import BatchTrim, TrimError, TrimResult, trim, trim_batch
+from .equilibrium import BatchTrim, TrimError, TrimResult, trim, trim_batch
 
 __all__ = [
     "DEFAULT_NODES", "INPUTS", "PARAM_NAMES", "STATES", "STATES_WITH_POSITION", "get_model",
@@ -16,8 +16,8 @@ __all__ = [
     "BatchTrim", "TrimError", "TrimResult", "trim", "trim_batch",
 ]
 
-from .linearize import jacobians, linearize, linearize_batch  # noqa: E402
-from .simulate import SimulationError, simulate  # noqa: E402
+from .linearization import jacobians, linearize, linearize_batch  # noqa: E402
+from .simulation import SimulationError, simulate  # noqa: E402
 from .system import samara_system  # noqa: E402
 
 __all__ += ["jacobians", "linearize", "linearize_batch", "SimulationError", "simulate",

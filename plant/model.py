@@ -78,6 +78,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .effects import neutral_parameters
+
 __all__ = [
     "STATES",
     "STATES_WITH_POSITION",
@@ -102,11 +104,10 @@ PARAM_NAMES = (
     "mass", "radius", "chord", "f", "r0", "rf", "rho", "g",
     "k_lev", "psi0", "cds", "m_a",
 )
-#: Defaults for the parameters that a specimen may leave out.
-PARAM_DEFAULTS = {
-    "r0": 0.2, "rf": 0.9, "rho": 1.225, "g": 9.81,
-    "k_lev": 1.0, "psi0": 0.0, "cds": 0.0, "m_a": 0.0,
-}
+#: Defaults for the parameters that a specimen may leave out: the span and
+#: the air, then every effect parameter at its neutral value (from the one
+#: effect registry, :mod:`samara_ctrl.plant.effects`).
+PARAM_DEFAULTS = {"r0": 0.2, "rf": 0.9, "rho": 1.225, "g": 9.81, **neutral_parameters()}
 #: Gauss-Legendre node count, chosen by the convergence study in
 #: ``tests/test_quadrature.py`` (trim and right-hand side converge to
 #: better than 1e-9 relative at this count; see README).
@@ -205,6 +206,9 @@ class SamaraModel:
         ``h(x, u, p) -> y``.
     jac : casadi.Function
         ``jac(x, u, p) -> (A, B, C, D)``, exact AD Jacobians.
+    jac_p : casadi.Function
+        ``jac_p(x, u, p) -> (F_p, H_p)``, exact AD Jacobians of ``f`` and
+        ``h`` by the parameter vector ``p`` (order :data:`PARAM_NAMES`).
     loads : casadi.Function
         ``loads(x, u, p) -> [F_y, F_z, M_y, M_z]`` at the blade (Eq. 9).
     """
@@ -217,6 +221,7 @@ class SamaraModel:
     f: ca.Function
     h: ca.Function
     jac: ca.Function
+    jac_p: ca.Function
     loads: ca.Function
 
     @property
@@ -247,6 +252,8 @@ def _build(n_nodes: int, with_position: bool) -> SamaraModel:
         [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(y, x), ca.jacobian(y, u)],
         ["x", "u", "p"], ["A", "B", "C", "D"],
     )
+    jac_p = ca.Function("samara_jac_p", [x, u, pv], [ca.jacobian(xdot, pv), ca.jacobian(y, pv)],
+                        ["x", "u", "p"], ["F_p", "H_p"])
     p_dict = {name: pv[i] for i, name in enumerate(PARAM_NAMES)}
     psi = u[0] + p_dict["psi0"]
     loads = ca.Function(
@@ -255,7 +262,7 @@ def _build(n_nodes: int, with_position: bool) -> SamaraModel:
         ["x", "u", "p"], ["loads"],
     )
     return SamaraModel(int(n_nodes), bool(with_position), states, INPUTS, outputs,
-                       f, h, jac, loads)
+                       f, h, jac, jac_p, loads)
 
 
 @functools.lru_cache(maxsize=None)

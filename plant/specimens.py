@@ -17,7 +17,7 @@ import numpy as np
 
 from .model import DEFAULT_NODES
 from .params import SamaraParams, SpecimenError, load_specimen_toml
-from .trim import TrimError, solve_lambda
+from .equilibrium import TrimError, solve_lambda
 
 __all__ = ["CATALOGUE", "DEFAULT_SPECIMEN", "specimen", "specimen_info", "catalogue", "infer_chord"]
 

@@ -24,7 +24,7 @@ from samara_ctrl.plant import (
     specimen,
     trim,
 )
-from samara_ctrl.plant.trim import _check_inputs
+from samara_ctrl.plant.equilibrium import _check_inputs
 
 # --------------------------------------------------------------------------
 # helpers

@@ -23,7 +23,7 @@ from samara_ctrl.fitting import (
     steady_objective,
 )
 from samara_ctrl.plant import CATALOGUE, TrimError, specimen, trim
-from samara_ctrl.plant.trim import RESIDUAL_TOL
+from samara_ctrl.plant.equilibrium import RESIDUAL_TOL
 
 #: Tolerance of the comparison with the paper's objective: the paper's
 #: modelled values are printed to 2-3 digits, so its J is itself uncertain

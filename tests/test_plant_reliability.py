@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from samara_ctrl.plant import CATALOGUE, SamaraParams, TrimError, specimen, trim
-from samara_ctrl.plant.trim import RESIDUAL_TOL
+from samara_ctrl.plant.equilibrium import RESIDUAL_TOL
 
 NORBERG = specimen("norberg")
 
@@ -327,7 +327,7 @@ def test_any_bytes_load_or_are_a_specimen_error(tmp_path, raw):
 # --- defect 8: simulate's messages name only what the caller can set ------------------
 
 from samara_ctrl.plant import simulate  # noqa: E402
-from samara_ctrl.plant.simulate import DEFAULT_DT, MAX_DEFAULT_POINTS, default_points  # noqa: E402
+from samara_ctrl.plant.simulation import DEFAULT_DT, MAX_DEFAULT_POINTS, default_points  # noqa: E402
 
 
 @pytest.mark.parametrize("t_end", [0.0005, 1e-9, DEFAULT_DT / 2])

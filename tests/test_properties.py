@@ -5,7 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from samara_ctrl.plant import TrimError, get_model, simulate, specimen, trim
-from samara_ctrl.plant.trim import scaled_residual
+from samara_ctrl.plant.equilibrium import scaled_residual
 
 BASE = specimen("norberg")
 

@@ -9,7 +9,7 @@ import pytest
 
 from samara_ctrl.plant import (CATALOGUE, TrimError, get_model, samara_system, specimen, trim,
                                trim_batch)
-from samara_ctrl.plant.trim import RESIDUAL_TOL, scaled_residual
+from samara_ctrl.plant.equilibrium import RESIDUAL_TOL, scaled_residual
 
 
 @pytest.mark.parametrize("name", CATALOGUE)

@@ -11,7 +11,7 @@ import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, get_model
 from .params import SamaraParams
-from .trim import BatchTrim, TrimResult, trim
+from .equilibrium import BatchTrim, TrimResult, trim
 
 __all__ = ["linearize", "linearize_batch", "jacobians"]
 
