@@ -96,7 +96,7 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
     sa = analyse(tr)
     data = sa.to_dict()
     try:
-        from samara_ctrl.appendix import check_appendix
+        from samara_ctrl.stability import check_appendix
         appendix = check_appendix(tr).to_dict() if abs(tr.psi) == 0 else {
             "applicable": False, "reason": "the Appendix (A1-A12) is derived for psi = 0"}
     except ValueError as exc:

@@ -1,6 +1,6 @@
 """The paper's Appendix (Eqs. A1-A12) against the exact AD Jacobian.
 
-See ``samara_ctrl/appendix.py`` and ``docs/appendix_errata.md``.
+See ``samara_ctrl/stability/appendix.py`` and ``docs/appendix_errata.md``.
 """
 
 import json
@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from samara_ctrl.appendix import (
+from samara_ctrl.stability.appendix import (
     ENTRIES, ERRATA, check_appendix, corrected_entries, printed_entries,
 )
 from samara_ctrl.plant import CATALOGUE, specimen, trim

@@ -1,4 +1,4 @@
-"""Tests of the Routh-Hurwitz test (:mod:`samara_ctrl.routh`)."""
+"""Tests of the Routh-Hurwitz test (:mod:`samara_ctrl.stability.routh`)."""
 
 import json
 import math
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from samara_ctrl.routh import RouthResult, routh_array
+from samara_ctrl.stability import RouthResult, routh_array
 
 
 # ----------------------------------------------------------------------

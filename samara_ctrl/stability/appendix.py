@@ -1,5 +1,7 @@
 """The paper's Appendix (Eqs. A1-A12) checked against the exact AD Jacobian.
 
+Part of :mod:`samara_ctrl.stability`.
+
 McConnell & Das (2023) give the entries ``A_ij = d f_i / d x_j`` of the
 linearised ``psi = 0`` dynamics (Eq. 29) as closed-form blade integrals.
 This module implements them twice, both as *analytic formulas* evaluated
@@ -14,7 +16,7 @@ chord ``w(r) = chord``:
     printed ones, passed through.
 
 and :func:`check_appendix` compares both with the exact CasADi Jacobian of
-the one model (:func:`samara_ctrl.plant.linearize.jacobians`).  These
+the one model (:func:`samara_ctrl.plant.jacobians`).  These
 formulas are the one allowed second copy of the dynamics, used only to
 check; nothing here calls or re-implements the model's right-hand side.
 
@@ -78,8 +80,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plant.model import DEFAULT_NODES
-from .plant.trim import TrimResult
+from samara_ctrl.plant import DEFAULT_NODES, TrimResult
 
 __all__ = [
     "ENTRIES", "ERRATA", "NOTES", "ZERO_FLOOR", "ERRATUM_TOL",
@@ -403,7 +404,7 @@ def check_appendix(tr: TrimResult, n_nodes: int = DEFAULT_NODES) -> AppendixChec
     """Compare printed and corrected Appendix entries with the AD Jacobian.
 
     The AD Jacobian is
-    ``samara_ctrl.plant.linearize.jacobians(tr.x, tr.u, tr.params)[0]``
+    ``samara_ctrl.plant.jacobians(tr.x, tr.u, tr.params)[0]``
     with the same ``n_nodes``, so both sides integrate on the same nodes.
     Relative errors use ``max(|ad|, ZERO_FLOOR * max_j |ad_ij|)`` (see the
     module docstring).
@@ -415,7 +416,7 @@ def check_appendix(tr: TrimResult, n_nodes: int = DEFAULT_NODES) -> AppendixChec
     """
     printed = printed_entries(tr, n_nodes)
     corrected = corrected_entries(tr, n_nodes)
-    from .plant.linearize import jacobians
+    from samara_ctrl.plant import jacobians
     A = jacobians(tr.x, tr.u, tr.params, n_nodes=n_nodes)[0]
     rows = []
     for name in ENTRIES:
