@@ -51,6 +51,8 @@ import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model, parallel_map
 from .params import SamaraParams
+from .specimens import as_params
+from samara_ctrl._checks import real
 
 __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
            "scaled_residual", "LAMBDA_RANGE"]
@@ -386,10 +388,7 @@ def _no_root_message(i, names, u_col, ys, n_bad):
 
 def _check_inputs(psi, cd0, w):
     for name, val in (("psi", psi), ("cd0", cd0), ("w", w)):
-        if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-            raise TypeError(f"trim input {name!r} must be a number, got {val!r}")
-        if not math.isfinite(float(val)):
-            raise ValueError(f"trim input {name!r} must be finite, got {val!r}")
+        real(name, val, what="trim input")
     if abs(psi) >= math.pi / 2:
         raise ValueError(f"trim input 'psi' must be in (-90, 90) deg (radians: |psi| < pi/2), "
                          f"got {psi!r} rad")
@@ -401,8 +400,9 @@ def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: fl
 
     Parameters
     ----------
-    params : SamaraParams
-        The specimen (see :func:`samara_ctrl.plant.specimen`).
+    params : str, Path or SamaraParams
+        The specimen: a catalogue name, a TOML path or parameters (see
+        :func:`samara_ctrl.plant.as_params`).
     psi : float, optional
         Feathering/roll angle (rad), default 0.
     cd0 : float, optional
@@ -432,10 +432,8 @@ def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: fl
     >>> round(t.theta_deg, 1)
     20.0
     """
-    if not isinstance(params, SamaraParams):
-        raise TypeError(f"params must be a SamaraParams (see samara_ctrl.plant.specimen), "
-                        f"got {type(params).__name__}")
-    cd0 = params.cd0 if cd0 is None else cd0
+    params = as_params(params)
+    cd0 = params.cd0_input(cd0)
     _check_inputs(psi, cd0, w)
     if method == "paper":
         bt = trim_batch(params.vector(), psi, cd0, w, n_nodes=n_nodes, names=[params.name])

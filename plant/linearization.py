@@ -79,9 +79,8 @@ def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, 
         tr = spec
         n_nodes = tr.n_nodes if n_nodes is None else n_nodes
     else:
-        from .system import resolve_params
         n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
-        tr = trim(resolve_params(spec), psi, cd0, w, n_nodes=n_nodes)
+        tr = trim(spec, psi, cd0, w, n_nodes=n_nodes)
     model = get_model(n_nodes, with_position)
     x = tr.x if not with_position else np.concatenate([tr.x, [0.0, 0.0]])
     A, B, C, D = jacobians(x, tr.u, tr.params, n_nodes=n_nodes, with_position=with_position)

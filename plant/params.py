@@ -180,6 +180,23 @@ class SamaraParams:
         """Parameter vector ``p`` in the order of ``PARAM_NAMES``."""
         return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
 
+    def cd0_input(self, cd0=None) -> float:
+        """The ``cd0`` input to use: ``cd0`` when given, else this specimen's nominal C_D0.
+
+        The one place that decides it, so that every function taking an
+        optional ``cd0`` argument reads the same default.
+
+        Parameters
+        ----------
+        cd0 : float, optional
+            An explicit C_D0 input.
+
+        Returns
+        -------
+        float
+        """
+        return self.cd0 if cd0 is None else cd0
+
     def replace(self, **changes) -> "SamaraParams":
         """Return a copy with ``changes`` applied (validated again).
 

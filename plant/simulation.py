@@ -33,6 +33,8 @@ import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
 from .params import SamaraParams
+from .specimens import as_params
+from samara_ctrl._checks import real
 
 __all__ = ["SimulationError", "simulate", "integrator", "sensitivity_integrator",
            "zoh_integrator", "cvodes", "default_points"]
@@ -255,8 +257,9 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
 
     Parameters
     ----------
-    params : SamaraParams
-        The specimen.
+    params : str, Path or SamaraParams
+        The specimen: a catalogue name, a TOML path or parameters (see
+        :func:`samara_ctrl.plant.as_params`).
     t_end : float, optional
         Final time (s), > 0 (default 3).
     x0 : array_like, optional
@@ -294,8 +297,7 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
     >>> resp.states.shape
     (4, 1001)
     """
-    if not isinstance(params, SamaraParams):
-        raise TypeError(f"params must be a SamaraParams, got {type(params).__name__}")
+    params = as_params(params)
     model = get_model(n_nodes, with_position)
     if t_eval is not None:
         t = np.asarray(t_eval, dtype=float).ravel()
@@ -303,22 +305,16 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
             raise ValueError("t_eval must be finite, strictly increasing, start at 0 and have "
                              ">= 2 times")
     else:
-        if (isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.integer, np.floating))
-                or not math.isfinite(t_end) or t_end <= 0):
-            raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
+        t_end = real("t_end", t_end, gt=0, unit="s", what="simulate")
         if n_points is None:
             n = default_points(t_end)
         else:
-            if (isinstance(n_points, bool)
-                    or not isinstance(n_points, (int, float, np.integer, np.floating))
-                    or not math.isfinite(n_points) or int(n_points) != n_points or n_points < 2):
-                raise ValueError(f"n_points must be an integer >= 2, got {n_points!r}")
-            n = int(n_points)
+            n = int(real("n_points", n_points, ge=2, integer=True, what="simulate"))
         t = np.linspace(0.0, float(t_end), n)
     x0 = np.zeros(model.nx) if x0 is None else _check_vec("x0", x0, model.nx)
     if abs(x0[0]) >= math.pi / 2:
         raise ValueError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")
-    cd0 = params.cd0 if cd0 is None else cd0
+    cd0 = params.cd0_input(cd0)
     u = _check_vec("inputs (psi, cd0, w)", [psi, cd0, w], 3)
     F = integrator(tuple(float(v) for v in t), n_nodes=n_nodes, with_position=with_position,
                    rtol=rtol, atol=atol)

@@ -11,15 +11,15 @@ from __future__ import annotations
 
 import math
 from importlib import resources
-from pathlib import Path
+from pathlib import Path, PurePath
 
 import numpy as np
 
 from .model import DEFAULT_NODES
 from .params import SamaraParams, SpecimenError, load_specimen_toml
-from .equilibrium import TrimError, solve_lambda
 
-__all__ = ["CATALOGUE", "DEFAULT_SPECIMEN", "specimen", "specimen_info", "catalogue", "infer_chord"]
+__all__ = ["CATALOGUE", "DEFAULT_SPECIMEN", "as_params", "specimen", "specimen_info", "catalogue",
+           "infer_chord"]
 
 #: Catalogue names, in the order of Table 1.
 CATALOGUE = ("samara-1", "samara-2", "samara-3", "samara-4", "samara-5",
@@ -74,6 +74,46 @@ def specimen(name_or_path="norberg", **overrides) -> SamaraParams:
     return params.replace(**overrides) if overrides else params
 
 
+def as_params(spec, **overrides) -> SamaraParams:
+    """The one resolver of a specimen argument: a name, a TOML path or a params object.
+
+    Every public entry point of samara-ctrl that takes a specimen passes it
+    through this function.
+
+    Parameters
+    ----------
+    spec : str, Path or SamaraParams
+        A catalogue name, the path of a specimen ``.toml`` file, or a
+        :class:`SamaraParams` (returned as it is).
+    **overrides
+        Parameter values to replace (validated), e.g. ``cd0=0.2``.
+
+    Returns
+    -------
+    SamaraParams
+
+    Raises
+    ------
+    SpecimenError
+        Unknown name, unreadable file or bad value, or a ``spec`` of another
+        type (the message names the type and what is accepted).
+
+    Examples
+    --------
+    >>> from samara_ctrl.plant import as_params
+    >>> as_params("norberg") is as_params(as_params("norberg"))
+    False
+    >>> p = as_params("norberg"); as_params(p) is p
+    True
+    """
+    if isinstance(spec, SamaraParams):
+        return spec.replace(**overrides) if overrides else spec
+    if isinstance(spec, (str, PurePath)):
+        return specimen(spec, **overrides)
+    raise SpecimenError(f"specimen must be a catalogue name, a .toml path or a SamaraParams "
+                        f"(see samara_ctrl.plant.specimen), got {type(spec).__name__}")
+
+
 def specimen_info(name_or_path) -> dict:
     """The descriptive tables of a specimen file (``provenance``, ``table2``, ...)."""
     return load_specimen_toml(_resolve(name_or_path))[1]
@@ -116,9 +156,10 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
     """
     if not (0.0 < theta < math.pi / 2):
         raise ValueError(f"theta must be in (0, pi/2) rad for chord inference, got {theta!r}")
-    cd0 = params.cd0 if cd0 is None else cd0
+    cd0 = params.cd0_input(cd0)
     p = params.replace(chord=1.0).vector()[:, None]
     u = np.array([[psi], [cd0], [0.0]])
+    from .equilibrium import solve_lambda
     lam, g = solve_lambda(p, u, n_nodes=n_nodes, names=[params.name], return_g=True)
     g_unit = float(g[0])
     if not g_unit > 0:
@@ -127,4 +168,3 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
     return math.tan(theta) / g_unit
 
 
-__all__ += ["TrimError"]

@@ -12,16 +12,13 @@ import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
 from .params import SamaraParams
-from .specimens import specimen as _load
+from .specimens import as_params
 
 __all__ = ["samara_system", "resolve_params"]
 
 
-def resolve_params(spec) -> SamaraParams:
-    """Return a :class:`SamaraParams` from a catalogue name, TOML path or params."""
-    if isinstance(spec, SamaraParams):
-        return spec
-    return _load(spec)
+#: Former name of :func:`samara_ctrl.plant.as_params`.
+resolve_params = as_params
 
 
 class _ParamCache:
@@ -80,7 +77,7 @@ def samara_system(spec="norberg", *, with_position: bool = False, n_nodes: int =
     >>> tr = trim(specimen("norberg"))
     >>> xe, ue = ct.find_operating_point(sys, tr.x, tr.u)
     """
-    base = resolve_params(spec)
+    base = as_params(spec)
     model = get_model(n_nodes, with_position)
     f, h = model.f, model.h
     pvec = _ParamCache(base)

@@ -87,7 +87,7 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
     t0 = time.perf_counter()
     p = spec if isinstance(spec, SamaraParams) else specimen(spec)
     head = {"generator": MARKER, "specimen": p.name, "parameters": p.to_dict(),
-            "inputs": {"psi": psi, "psi_deg": math.degrees(psi), "cd0": p.cd0 if cd0 is None else cd0}}
+            "inputs": {"psi": psi, "psi_deg": math.degrees(psi), "cd0": p.cd0_input(cd0)}}
     try:
         tr = trim(p, psi, cd0)
     except TrimError as exc:

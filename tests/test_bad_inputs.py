@@ -420,10 +420,20 @@ def test_trim_unknown_method(norberg, method):
         trim(norberg, method=method)
 
 
-@pytest.mark.parametrize("params", ["norberg", None, {"mass": 1.0}])
-def test_trim_params_not_samara_params(params):
-    with pytest.raises(TypeError, match=r"^params must be a SamaraParams"):
+@pytest.mark.parametrize("params", [None, {"mass": 1.0}, 3.5])
+def test_trim_params_not_a_specimen(params):
+    with pytest.raises(SpecimenError, match=r"^specimen must be a catalogue name, a \.toml path "
+                                            r"or a SamaraParams .*got "):
         trim(params)
+
+
+def test_trim_and_simulate_accept_a_name_a_path_or_params(norberg):
+    from samara_ctrl.plant.specimens import _resolve
+    path = _resolve("norberg")
+    ref = trim(norberg).x
+    for spec in ("norberg", path, str(path)):
+        assert np.array_equal(trim(spec).x, ref)
+        assert simulate(spec, t_end=0.01).states.shape == (4, 11)
 
 
 @pytest.mark.parametrize("x0, rest", [([0.3, 0, 80], "got [0.3, 0, 80]"),
@@ -451,13 +461,14 @@ def test_check_inputs(args, exc, pattern):
 
 @pytest.mark.parametrize("t_end", [0, 0.0, -1, -1e-3, math.nan, math.inf, -math.inf, "1", None])
 def test_simulate_bad_t_end(norberg, t_end):
-    with pytest.raises(ValueError, match=rf"^t_end must be a positive number of seconds, "
-                                         rf"got {re.escape(repr(t_end))}$"):
+    exc = TypeError if isinstance(t_end, (str, type(None))) else ValueError
+    with pytest.raises(exc, match=rf"^simulate 't_end' must be a number > 0 \(s\), "
+                                  rf"got {re.escape(repr(t_end))}$"):
         simulate(norberg, t_end=t_end)
 
 
 def test_simulate_boolean_t_end(norberg):
-    with pytest.raises(ValueError, match=r"t_end must be a positive number of seconds"):
+    with pytest.raises(TypeError, match=r"simulate 't_end' must be a number > 0 \(s\)"):
         simulate(norberg, t_end=True, n_points=3)
 
 
@@ -495,7 +506,7 @@ def test_simulate_non_finite_input(norberg, name):
 
 @pytest.mark.parametrize("n_points", [1, 0, -5, 2.5])
 def test_simulate_bad_n_points(norberg, n_points):
-    with pytest.raises(ValueError, match=rf"^n_points must be an integer >= 2, got {re.escape(repr(n_points))}$"):
+    with pytest.raises(ValueError, match=rf"^simulate 'n_points' must be an integer >= 2, got "):
         simulate(norberg, t_end=0.01, n_points=n_points)
 
 
@@ -505,7 +516,7 @@ def test_simulate_bad_t_eval(norberg, t_eval):
         simulate(norberg, t_eval=t_eval)
 
 
-@pytest.mark.parametrize("params", ["norberg", None])
-def test_simulate_params_not_samara_params(params):
-    with pytest.raises(TypeError, match=r"^params must be a SamaraParams, got "):
+@pytest.mark.parametrize("params", [None, 7])
+def test_simulate_params_not_a_specimen(params):
+    with pytest.raises(SpecimenError, match=r"^specimen must be a catalogue name.*got "):
         simulate(params, t_end=0.01)

@@ -351,5 +351,5 @@ def test_cli_short_t_end_runs_and_never_names_n_points(capsys):
 
 
 def test_api_bad_n_points_still_names_n_points():
-    with pytest.raises(ValueError, match=r"^n_points must be an integer >= 2, got 1$"):
+    with pytest.raises(ValueError, match=r"^simulate 'n_points' must be an integer >= 2, got 1$"):
         simulate(NORBERG, t_end=0.0005, n_points=1)
