@@ -124,7 +124,8 @@ def plot_eigen_sweep(sweep, fig=None):
             ins.grid(True, alpha=0.3)
     axes[0].legend(loc="upper left", fontsize=8)
     s = sweep.summary()
-    fig.suptitle(f"{sweep.specimen}: eigenvalues under parameter perturbations (paper Fig. 10)\n"
+    fig.suptitle(f"{sweep.specimen}: eigenvalues under parameter perturbations (paper Fig. 10) "
+                 f"about psi = {math.degrees(sweep.psi):.4g} deg, C_D0 = {sweep.cd0:.4g}\n"
                  f"largest relative eigenvalue distance: A_e* {s['A_star']['max_relative']:.2f}, "
                  f"A_bar_e {s['A_bar']['max_relative']:.2f}")
     fig.tight_layout()
@@ -154,7 +155,7 @@ def plot_psi_sweep(sweep, fig=None):
     for ax in axes[2:]:
         ax.set_xlabel(r"feathering (roll) angle $\psi$ (deg)")
     fig.suptitle(f"{sweep.specimen}: steady autorotation over the feathering angle "
-                 "(paper Figs. 5-6)")
+                 f"(paper Figs. 5-6) at C_D0 = {sweep.cd0:.4g}")
     fig.tight_layout()
     return fig
 

@@ -101,7 +101,8 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
             "applicable": False, "reason": "the Appendix (A1-A12) is derived for psi = 0"}
     except ValueError as exc:
         appendix = {"applicable": False, "reason": str(exc)}
-    sweep = eigen_sweep(p)
+    # every section at the report's inputs (psi, cd0), and labelled with them
+    sweep = eigen_sweep(p, psi=psi, cd0=cd0)
     psis = psi_sweep(p, cd0=cd0)
     from samara_ctrl.plant import simulate
     transient = simulate(p, t_end=2.0, psi=psi, cd0=cd0)
@@ -109,7 +110,8 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
         "fig10": _png(plot_eigen_sweep(sweep)),
         "psi": _png(plot_psi_sweep(psis)),
         "transient": _png(plot_transient(transient, labels=["from rest"], trim=tr,
-                                         title=f"{p.name}: transient from rest")),
+                                         title=f"{p.name}: transient from rest at "
+                                               f"{_at(psi, tr.cd0)}")),
     }
     if controller not in (None, "lqr"):
         raise ReportError(f"controller section: only 'lqr' is supported, got {controller!r}")
@@ -147,13 +149,25 @@ def _eig_rows(eigs):
     return rows
 
 
+def _at(psi: float, cd0: float) -> str:
+    """The inputs a section was computed at, for its title: ``ψ = 0°, C_D0 = 1.1``."""
+    return f"ψ = {math.degrees(psi):.4g}°, C_D0 = {cd0:.4g}"
+
+
 def _sections(d: dict) -> list:
-    """Report content as (title, kind, payload) items shared by HTML and Markdown."""
+    """Report content as (title, kind, payload) items shared by HTML and Markdown.
+
+    Every section is computed at the report's inputs ``d["inputs"]`` (psi,
+    cd0), and the titles of those that depend on them say so.
+    """
     S = []
     if d["status"] != "ok":
         S.append(("No equilibrium", "text", d["error"]))
         return S
     t = d["trim"]
+    at = _at(d["inputs"]["psi"], d["inputs"]["cd0"])
+    S.append(("Inputs", "text", f"Every section below is computed at {at} "
+                                "(the report's psi and cd0 inputs)."))
     S.append(("Trim (steady autorotation)", "table", (
         ["quantity", "value"],
         [["theta_deg (deg)", f"{t['theta_deg']:.4f}"],
@@ -198,8 +212,8 @@ def _sections(d: dict) -> list:
         [[k, c["equation"], c["statement"], _fmt(c["holds"]), _fmt(c["margin"]),
           f"{c['relative']:+.3f}"] for k, c in d["criteria"].items()])))
     b = d["cd0_bounds"]
-    S.append(("C_D0 bounds at the equilibrium's own λ", "table", (
-        ["bound", "value", "specimen C_D0", "margin", "holds"],
+    S.append((f"C_D0 bounds at the equilibrium's own λ = {b['lambda']:.4g} ({at})", "table", (
+        ["bound", "value", "C_D0 used", "margin", "holds"],
         [["Eq. 26 (necessary for autorotation)", f"{b['eq26']['bound']:.4g}", f"{b['cd0']:.4g}",
           f"{b['eq26']['margin']:.4g}", _fmt(b["eq26"]["holds"])],
          ["Eq. 44 (A34 < 0, conservative)", f"{b['eq44']['bound']:.4g}", f"{b['cd0']:.4g}",
@@ -220,14 +234,15 @@ def _sections(d: dict) -> list:
     else:
         S.append(("Appendix A1–A12", "text", ap.get("reason", "not available")))
     sw = d["fig10_sweep"]["summary"]
-    S.append(("Fig. 10 sweep: which substitute approximates A_e better?", "table", (
+    S.append((f"Fig. 10 sweep at {at}: which substitute approximates A_e better?", "table", (
         ["matrix", "largest eigenvalue distance (1/s)", "largest relative", "median relative"],
         [["A_e*", f"{sw['A_star']['max_distance']:.3g}", f"{sw['A_star']['max_relative']:.3f}",
           f"{sw['A_star']['median_relative']:.3f}"],
          ["Ā_e", f"{sw['A_bar']['max_distance']:.3g}", f"{sw['A_bar']['max_relative']:.3f}",
           f"{sw['A_bar']['median_relative']:.3f}"]])))
     S.append(("", "text", f"A_e* is closer than Ā_e at {100 * sw['fraction_A_star_better']:.0f}% of the "
-                          f"{4 * d['fig10_sweep']['points']} sweep points (±30% in m, R, f, C_D0)."))
+                          f"{4 * d['fig10_sweep']['points']} sweep points (±30% in m, R, f, C_D0, "
+                          f"about {at})."))
     if d.get("controller"):
         rows = []
         for loop, c in d["controller"].items():
@@ -241,17 +256,19 @@ def _sections(d: dict) -> list:
                              _fmt(m["gain_margin_down_db"]), _fmt(m["phase_margin_deg"]),
                              f"{m['disk_margin']:.3f}", _fmt(m["disk_gain_margin_db"]),
                              _fmt(m["disk_phase_margin_deg"])])
-        S.append(("Controllers: LQR loop margins (broken at the plant input, 50 Hz)", "table", (
+        S.append((f"Controllers: LQR loop margins at {at} (broken at the plant input, 50 Hz)",
+                  "table", (
             ["design", "loop", "GM up (dB)", "GM down (dB)", "PM (deg)", "disk margin",
              "disk GM (dB)", "disk PM (deg)"], rows)))
-        S.append(("Controllers: closed-loop poles (equivalent continuous, 1/s)", "table", (
+        S.append((f"Controllers: closed-loop poles at {at} (equivalent continuous, 1/s)", "table", (
             ["design", "poles"],
             [[c["name"], ", ".join(f"{q['real']:.1f}{q['imag']:+.1f}j"
                                    for q in c["closed_loop_poles"])]
              for c in d["controller"].values()])))
-    S.append(("Fig. 10: eigenvalues under ±30% perturbations", "figure", "fig10"))
-    S.append(("Figs. 5–6: steady state over the feathering angle ψ", "figure", "psi"))
-    S.append(("Transient from rest (Figs. 7–8)", "figure", "transient"))
+    S.append((f"Fig. 10: eigenvalues under ±30% perturbations about {at}", "figure", "fig10"))
+    S.append((f"Figs. 5–6: steady state over the feathering angle ψ at C_D0 = "
+              f"{d['inputs']['cd0']:.4g}", "figure", "psi"))
+    S.append((f"Transient from rest (Figs. 7–8) at {at}", "figure", "transient"))
     return S
 
 

@@ -25,8 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from samara_ctrl.plant import DEFAULT_NODES, TrimResult, linearize, trim
-from samara_ctrl.plant.params import SamaraParams
+from samara_ctrl.plant import DEFAULT_NODES, TrimResult, as_params, linearize, trim
 
 from .criteria import cd0_bounds, evaluate_criteria
 from .routh import routh_array
@@ -255,11 +254,7 @@ def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
         n_nodes = tr.n_nodes if n_nodes is None else n_nodes
     else:
         n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
-        params = spec if isinstance(spec, SamaraParams) else None
-        if params is None:
-            from samara_ctrl.plant import specimen
-            params = specimen(spec)
-        tr = trim(params, psi, cd0, w, n_nodes=n_nodes)
+        tr = trim(as_params(spec), psi, cd0, w, n_nodes=n_nodes)
     A = np.asarray(linearize(tr, n_nodes=n_nodes).A)
     parts = decompose(A)
     eig_A = eigen_table(A)

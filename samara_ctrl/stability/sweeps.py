@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from samara_ctrl.plant import DEFAULT_NODES
-from samara_ctrl.plant.params import SamaraParams
 
 from .analysis import decompose
 
@@ -129,7 +128,8 @@ def eigen_sweep(spec="norberg", parameters=("mass", "radius", "f", "cd0"), span:
 
     Parameters
     ----------
-    spec : str or SamaraParams
+    spec : str, Path or SamaraParams
+        Catalogue name, specimen TOML path or parameters.
     parameters : tuple of str
         Any of ``PARAM_NAMES`` and ``"cd0"`` (the drag input).
     span : float
@@ -154,13 +154,13 @@ def eigen_sweep(spec="norberg", parameters=("mass", "radius", "f", "cd0"), span:
     samara_ctrl.plant.TrimError
         If a perturbed specimen has no equilibrium.
     """
-    from samara_ctrl.plant import PARAM_NAMES, linearize_batch, specimen, trim_batch
+    from samara_ctrl.plant import PARAM_NAMES, as_params, linearize_batch, trim_batch
 
-    p = spec if isinstance(spec, SamaraParams) else specimen(spec)
+    p = as_params(spec)
     if not (0 < span < 1):
         raise ValueError(f"span must be in (0, 1), got {span!r}")
     factors = np.linspace(1 - span, 1 + span, int(n))
-    cd0_nom = p.cd0 if cd0 is None else cd0
+    cd0_nom = p.cd0_input(cd0)
     cols, cd0s = [], []
     for name in parameters:
         if name != "cd0" and name not in PARAM_NAMES:
@@ -223,7 +223,8 @@ def psi_sweep(spec="norberg", psi_deg=(-15.0, 15.0), n: int = 61, cd0: float | N
 
     Parameters
     ----------
-    spec : str or SamaraParams
+    spec : str, Path or SamaraParams
+        Catalogue name, specimen TOML path or parameters.
     psi_deg : (float, float)
         First and last feathering angle (deg).
     n : int
@@ -237,12 +238,12 @@ def psi_sweep(spec="norberg", psi_deg=(-15.0, 15.0), n: int = 61, cd0: float | N
     -------
     PsiSweep
     """
-    from samara_ctrl.plant import linearize_batch, specimen, trim_batch
+    from samara_ctrl.plant import as_params, linearize_batch, trim_batch
 
-    p = spec if isinstance(spec, SamaraParams) else specimen(spec)
+    p = as_params(spec)
     psi = np.radians(np.linspace(psi_deg[0], psi_deg[1], int(n)))
     P = np.repeat(p.vector()[:, None], psi.size, axis=1)
-    cd0 = p.cd0 if cd0 is None else cd0
+    cd0 = p.cd0_input(cd0)
     bt = trim_batch(P, psi, cd0, n_nodes=n_nodes,
                     names=[f"{p.name} at psi={math.degrees(v):.2f} deg" for v in psi])
     A, _ = linearize_batch(bt, n_nodes=n_nodes)

@@ -389,3 +389,93 @@ def test_verdict_independent_of_eps(coeffs, eps):
     assert r1.signs == r2.signs
     assert (r1.n_rhp, r1.n_imag_axis, r1.stable, r1.marginal) == \
         (r2.n_rhp, r2.n_imag_axis, r2.stable, r2.marginal)
+
+
+# ----------------------------------------------------------------------
+# the two arithmetics (exact="auto" | True | False)
+# ----------------------------------------------------------------------
+def _same_verdict(r1, r2, rel=1e-12):
+    assert r1.signs == r2.signs
+    assert (r1.n_rhp, r1.n_imag_axis, r1.n_lhp, r1.stable, r1.marginal, r1.verdict) == \
+        (r2.n_rhp, r2.n_imag_axis, r2.n_lhp, r2.stable, r2.marginal, r2.verdict)
+    assert r1.row_flags == r2.row_flags and r1.special_cases == r2.special_cases
+    for a, b in zip(r1.table, r2.table) if rel is not None else ():
+        assert a == pytest.approx(b, rel=rel, abs=rel * max(map(abs, a + b)))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(min_value=-10.0, max_value=10.0), min_size=2, max_size=9))
+def test_exact_and_default_agree_on_regular_polynomials(coeffs):
+    """Where floating point can decide alone, all three settings give the same answer."""
+    assume(abs(coeffs[0]) > 0.1)
+    default = routh_array(coeffs)
+    try:
+        floats = routh_array(coeffs, exact=False)
+    except ValueError as exc:        # a case floating point cannot decide: it says so
+        assert "exact=False" in str(exc)
+        return
+    exact = routh_array(coeffs, exact=True)
+    assert (floats.signs, floats.verdict) == (default.signs, default.verdict)
+    # same decisions; the numbers of an ill-conditioned float table may lose
+    # digits by cancellation (the error bound keeps the signs right)
+    _same_verdict(default, exact, rel=None)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.1, 5.0), st.floats(0.0, 5.0), st.booleans()),
+                min_size=1, max_size=4))
+def test_exact_and_float_agree_on_well_conditioned_polynomials(roots):
+    """Roots clearly off the imaginary axis: the float path decides alone, to 1e-9."""
+    zs = []
+    for re, im, rhp in roots:
+        z = complex(re if rhp else -re, im)
+        zs += [z, z.conjugate()] if im > 0.1 else [complex(z.real)]
+    coeffs = np.real(np.poly(zs))
+    floats = routh_array(coeffs, exact=False)
+    _same_verdict(routh_array(coeffs), floats, rel=0.0)
+    _same_verdict(floats, routh_array(coeffs, exact=True), rel=1e-9)
+
+
+@pytest.mark.parametrize("coeffs", [[1, 2, 3, 1], [1, 6, 11, 6], [1, 1, 2, 8],
+                                    [1, 2, 2, 4, 1, 2], [1, 0, 5, 0, 4], [1, 1, 0, 0]])
+def test_exact_and_default_agree_on_textbook_cases(coeffs):
+    """Regular arrays and rows of zeros: the float path and the exact path agree."""
+    default = routh_array(coeffs)
+    _same_verdict(default, routh_array(coeffs, exact=True))
+    _same_verdict(default, routh_array(coeffs, exact=False))
+
+
+def test_default_uses_floats_unless_it_cannot_decide(monkeypatch):
+    from samara_ctrl.stability import _routh_exact
+
+    calls = []
+    build = _routh_exact.build
+    monkeypatch.setattr(_routh_exact, "build", lambda *a: calls.append(a) or build(*a))
+    routh_array([1, 2, 3, 1])
+    routh_array([1, 0, 5, 0, 4])             # row of zeros: floats suffice
+    assert calls == []
+    routh_array([1, 1, 2, 2, 3])             # zero pivot: needs eps -> exact
+    assert len(calls) == 1
+    routh_array([1, 2, 3, 1], exact=True)
+    assert len(calls) == 2
+
+
+def test_exact_false_on_a_zero_pivot_says_why():
+    # s^4 + s^3 + 2 s^2 + 2 s + 3: the s^2 pivot is zero, only exact="auto"/True take eps
+    with pytest.raises(ValueError, match=r"exact=False.*row s\^2 has a zero first-column "
+                                         r"entry.*eps.*exact='auto'"):
+        routh_array([1, 1, 2, 2, 3], exact=False)
+    r = routh_array([1, 1, 2, 2, 3], exact=True)
+    assert r.signs == [1, 1, 1, -1, 1] and r.row_flags[2] == "eps"
+
+
+def test_exact_false_on_an_extreme_range_says_why():
+    with pytest.raises(ValueError, match="exact=False.*range"):
+        routh_array([1e-170, 1.0, 1.0], exact=False)
+    assert routh_array([1e-170, 1.0, 1.0]).stable
+
+
+@pytest.mark.parametrize("exact", ["yes", None, 1.0, "exact"])
+def test_bad_exact(exact):
+    with pytest.raises(ValueError, match="exact must be 'auto', True or False"):
+        routh_array([1, 2, 3], exact=exact)

@@ -159,3 +159,47 @@ def test_exact_trim_identities(name):
     A = linearize(tr).A
     assert A[1, 0] == pytest.approx(-tr.phi_dot**2, rel=1e-9)
     assert A[3, 0] == pytest.approx(-3 * tr.params.g * math.tan(tr.theta), rel=1e-9)
+
+
+# ----------------------------------------------------------------------
+# sweeps and report sections at the given inputs (issue #9: report --cd0 X)
+# ----------------------------------------------------------------------
+def test_sweeps_run_at_the_given_psi_and_cd0(norberg):
+    base = eigen_sweep(norberg, parameters=("mass", "cd0"), n=5)
+    assert (base.psi, base.cd0) == (0.0, norberg.cd0)
+    cd0 = 1.3 * norberg.cd0
+    psi = math.radians(5.0)
+    s = eigen_sweep(norberg, parameters=("mass", "cd0"), n=5, psi=psi, cd0=cd0)
+    assert (s.psi, s.cd0) == (psi, cd0)
+    assert s.to_dict()["cd0"] == cd0 and s.to_dict()["psi"] == psi
+    # the nominal (factor 1) point of each parameter is the analysis at (psi, cd0)
+    ref = np.sort_complex(np.array([e.value for e in analyse(norberg, psi=psi, cd0=cd0).eig_A]))
+    for k in range(2):
+        assert np.sort_complex(s.eig["A"][k, 2]) == pytest.approx(ref, rel=1e-8)
+    assert not np.allclose(s.eig["A"], base.eig["A"])
+    ps = psi_sweep(norberg, n=3, cd0=cd0)
+    assert ps.cd0 == cd0 and psi_sweep(norberg, n=3).cd0 == norberg.cd0
+    assert ps.lam[1] == pytest.approx(trim(norberg, 0.0, cd0).lam, rel=1e-9)
+
+
+def test_report_sections_are_computed_and_labelled_at_the_given_cd0(norberg):
+    from samara_ctrl.report import build_report, render_markdown
+
+    cd0 = 1.3 * norberg.cd0
+    content = build_report(norberg, psi=0.0, cd0=cd0)
+    d = content["json"]
+    assert d["inputs"]["cd0"] == cd0 and d["cd0_bounds"]["cd0"] == pytest.approx(cd0)
+    got = d["fig10_sweep"]["summary"]["A_star"]
+    at = eigen_sweep(norberg, cd0=cd0).summary()["A_star"]
+    default = eigen_sweep(norberg).summary()["A_star"]
+    assert got == pytest.approx(at, rel=1e-12)          # the sweep used cd0 ...
+    assert got != pytest.approx(default, rel=1e-3)      # ... not the specimen's own
+    assert d["psi_sweep"]["lambda"] == pytest.approx(psi_sweep(norberg, cd0=cd0).lam.tolist())
+    md = render_markdown(content)
+    label = f"ψ = 0°, C_D0 = {cd0:.4g}"
+    for title in ("## Inputs", "## Fig. 10 sweep at " + label, "## C_D0 bounds at the",
+                  "## Fig. 10: eigenvalues under ±30% perturbations about " + label,
+                  f"## Figs. 5–6: steady state over the feathering angle ψ at C_D0 = {cd0:.4g}",
+                  "## Transient from rest (Figs. 7–8) at " + label):
+        assert title in md, title
+    assert f"{norberg.cd0:.4g}" not in md.split("## Fig. 10 sweep")[1].split("\n")[0]
