@@ -150,6 +150,8 @@ class TrimResult:
         ``"paper"`` or ``"newton"``.
     params : SamaraParams
         The parameters it was computed for.
+    n_nodes : int
+        Quadrature node count of the model it satisfies.
     """
 
     specimen: str
@@ -197,7 +199,13 @@ class TrimResult:
         }
 
     def to_json(self, **kw) -> str:
-        """The :meth:`to_dict` view as JSON text."""
+        """The :meth:`to_dict` view as JSON text.
+
+        Parameters
+        ----------
+        **kw
+            Passed to :func:`json.dumps` (e.g. ``indent=2``).
+        """
         return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:

@@ -27,6 +27,11 @@ def jacobians(x, u, params: SamaraParams, *, n_nodes: int = DEFAULT_NODES,
     u : array_like, shape (3,)
         Inputs ``(psi, cd0, w)``.
     params : SamaraParams
+        The specimen.
+    n_nodes : int, optional
+        Quadrature node count.
+    with_position : bool, optional
+        Include the ``phi`` and ``z`` states.
 
     Returns
     -------
@@ -92,6 +97,13 @@ def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, 
 
 def linearize_batch(bt: BatchTrim, *, n_nodes: int = DEFAULT_NODES):
     """Exact ``A`` and ``B`` for every column of a :class:`BatchTrim` (vectorised).
+
+    Parameters
+    ----------
+    bt : BatchTrim
+        Trims from :func:`samara_ctrl.plant.trim_batch`.
+    n_nodes : int, optional
+        Quadrature node count.
 
     Returns
     -------

@@ -101,7 +101,11 @@ class SamaraParams:
         Gravity (m/s^2), > 0 (default 9.81).
     k_lev, psi0, cds, m_a : float, optional
         Optional effect parameters of the model (see
-        :mod:`samara_ctrl.plant.model`); neutral by default.
+        :mod:`samara_ctrl.plant.model` and the effect registry
+        :mod:`samara_ctrl.plant.effects`); neutral by default.
+    source : str, optional
+        Where the values came from (a file path), named in error messages;
+        not compared.
 
     Raises
     ------
@@ -202,6 +206,15 @@ class SamaraParams:
 
         The copy no longer claims to come from the source file, so an error
         in ``changes`` names the specimen, not the (blameless) file.
+
+        Parameters
+        ----------
+        **changes
+            New values by parameter name (``mass=1.4e-4``).
+
+        Returns
+        -------
+        SamaraParams
         """
         names = [fl.name for fl in fields(self) if fl.name != "source"]
         unknown = sorted(set(changes) - set(names), key=str)

@@ -277,6 +277,10 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
         ``n_points``).
     rtol, atol : float, optional
         CVODES tolerances (default 1e-8, 1e-10).
+    with_position : bool, optional
+        Add the yaw angle ``phi`` (rad) and altitude ``z`` (m) as states.
+    n_nodes : int, optional
+        Quadrature node count.
 
     Returns
     -------

@@ -115,7 +115,18 @@ def as_params(spec, **overrides) -> SamaraParams:
 
 
 def specimen_info(name_or_path) -> dict:
-    """The descriptive tables of a specimen file (``provenance``, ``table2``, ...)."""
+    """The descriptive tables of a specimen file (``provenance``, ``table2``, ...).
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A catalogue name or the path of a specimen ``.toml``.
+
+    Returns
+    -------
+    dict
+        The file's tables other than the parameters.
+    """
     return load_specimen_toml(_resolve(name_or_path))[1]
 
 
@@ -141,6 +152,9 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
         Equilibrium pitch angle (rad), in (0, pi/2).
     psi, cd0 : float, optional
         Inputs at that equilibrium (defaults 0 and ``params.cd0``).
+
+    n_nodes : int, optional
+        Quadrature node count.
 
     Returns
     -------

@@ -138,14 +138,40 @@ def atomic_write(path, mode: str = "w", **open_kw):
 
 
 def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_write`."""
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_write`.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+    text : str
+        Its new contents.
+
+    Returns
+    -------
+    Path
+    """
     with atomic_write(path) as fh:
         fh.write(text)
     return Path(path)
 
 
 def save_figure(fig, path, **savefig_kw) -> Path:
-    """``fig.savefig`` through :func:`atomic_write` (format from the suffix, default PNG)."""
+    """``fig.savefig`` through :func:`atomic_write` (format from the suffix, default PNG).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : path-like
+        The image file.
+    **savefig_kw
+        Passed to :meth:`~matplotlib.figure.Figure.savefig` (e.g. ``dpi``).
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     fmt = path.suffix[1:].lower() or "png"
     with atomic_write(path, "wb") as fh:
@@ -189,7 +215,13 @@ class Manifest:
                 self.files = {}
 
     def owns(self, name: str) -> bool:
-        """True if ``name`` was written by ``tool`` and is unchanged since."""
+        """True if ``name`` was written by ``tool`` and is unchanged since.
+
+        Parameters
+        ----------
+        name : str
+            A file name inside the folder.
+        """
         p = self.folder / name
         digest = self.files.get(name)
         if digest is None or not p.is_file() or p.is_symlink():
@@ -202,7 +234,21 @@ class Manifest:
     def check(self, names, *, inputs=(), force: bool = False, what: str = "--out") -> list:
         """Refuse to write ``names`` into the folder unless each is ours, new or forced.
 
-        Returns the list of target paths.
+        Parameters
+        ----------
+        names : iterable of str
+            File names to be written inside the folder.
+        inputs : iterable of path-like, optional
+            The command's input files (never to be overwritten).
+        force : bool, optional
+            Allow replacing files the manifest does not own.
+        what : str, optional
+            The option naming the folder, for messages (``"--out"``).
+
+        Returns
+        -------
+        list of Path
+            The target paths.
 
         Raises
         ------
@@ -236,7 +282,13 @@ class Manifest:
         return paths
 
     def record(self, paths) -> None:
-        """Add the written ``paths`` (inside the folder) and save the manifest atomically."""
+        """Add the written ``paths`` (inside the folder) and save the manifest atomically.
+
+        Parameters
+        ----------
+        paths : iterable of path-like
+            Files just written into the folder.
+        """
         for p in paths:
             p = Path(p)
             self.files[p.name] = _sha256(p)
