@@ -72,6 +72,15 @@ def charpoly_eq30(A: np.ndarray) -> np.ndarray:
     The closed form is written in the entries ``A_ij`` of Eq. 29 (first
     row ``[0, 1, 0, 0]``).  It was re-derived from the principal minors and
     agrees with the transcription.
+
+    Parameters
+    ----------
+    A : ndarray, shape (4, 4)
+        ``A_e`` with states ordered ``theta, theta_dot, phi_dot, v0``.
+
+    Returns
+    -------
+    ndarray, shape (5,)
     """
     a = {f"{i}{j}": A[i - 1, j - 1] for i in range(1, 5) for j in range(1, 5)}
     A21, A22, A23, A24 = a["21"], a["22"], a["23"], a["24"]
@@ -116,13 +125,24 @@ class Eigenvalue:
         return cls(lam, zeta, wn, tau)
 
     def to_dict(self) -> dict:
+        """JSON-ready dict (``time_constant`` ``None`` when infinite)."""
         return {"real": self.value.real, "imag": self.value.imag, "damping": self.damping,
                 "omega_n": self.omega_n,
                 "time_constant": self.time_constant if math.isfinite(self.time_constant) else None}
 
 
 def eigen_table(M: np.ndarray) -> list:
-    """Eigenvalues of ``M`` as :class:`Eigenvalue`, slowest (largest real part) first."""
+    """Eigenvalues of ``M`` as :class:`Eigenvalue`, slowest (largest real part) first.
+
+    Parameters
+    ----------
+    M : array_like, shape (n, n)
+        A square real matrix.
+
+    Returns
+    -------
+    list of Eigenvalue
+    """
     lam = np.linalg.eigvals(np.asarray(M, dtype=float))
     lam = lam[np.lexsort((-lam.imag, -lam.real))]
     return [Eigenvalue.of(v) for v in lam]
@@ -130,6 +150,11 @@ def eigen_table(M: np.ndarray) -> list:
 
 def rise_time(eigs: list) -> tuple:
     """Rise-time estimate ``1.8 / omega_n`` of the dominant eigenvalue (Sec. 5).
+
+    Parameters
+    ----------
+    eigs : list of Eigenvalue
+        The dominant one is that with the largest real part.
 
     Returns
     -------
@@ -148,6 +173,36 @@ class StabilityAnalysis:
 
     Build with :func:`analyse`.  ``to_dict()`` is the JSON form used by the
     report.
+
+    Attributes
+    ----------
+    trim : TrimResult
+        The equilibrium.
+    A : ndarray, shape (4, 4)
+        ``A_e`` (Eq. 29), states ``theta, theta_dot, phi_dot, v0``.
+    A_star, A_bar : ndarray, shape (4, 4)
+        The substitutes ``A_e*`` and ``A_bar_e`` of Eq. 31.
+    A_star_1, A_star_2 : ndarray, shape (2, 2)
+        The pitch block (Eq. 32) and the yaw-heave block (Eq. 35).
+    eig_A, eig_A_star, eig_A_bar, eig_A_star_1, eig_A_star_2 : list of Eigenvalue
+        Eigenvalues of each matrix, slowest first.
+    charpoly : ndarray, shape (5,)
+        Characteristic polynomial of ``A_e`` from the matrix.
+    charpoly_eq30 : ndarray, shape (5,)
+        The same by the closed form of Eq. 30.
+    routh : RouthResult
+        Routh array of `charpoly`.
+    criteria : dict of Criterion
+        The criteria, as from :func:`evaluate_criteria
+        <samara_ctrl.stability.criteria.evaluate_criteria>`.
+    cd0_bounds : dict
+        The C_D0 bounds at the equilibrium's own lambda.
+    rise_time : float
+        ``1.8 / omega_n`` of the dominant eigenvalue (s).
+    dominant : Eigenvalue
+        The eigenvalue of ``A_e`` with the largest real part.
+    n_nodes : int
+        Quadrature nodes used.
     """
 
     trim: TrimResult
@@ -176,6 +231,7 @@ class StabilityAnalysis:
         return all(e.value.real < 0 for e in self.eig_A)
 
     def to_dict(self) -> dict:
+        """JSON-ready dict (the report's form)."""
         def eigs(lst):
             return [e.to_dict() for e in lst]
 
@@ -197,6 +253,13 @@ class StabilityAnalysis:
         }
 
     def to_json(self, **kw) -> str:
+        """:meth:`to_dict` as a JSON string.
+
+        Parameters
+        ----------
+        **kw
+            Passed to :func:`json.dumps` (e.g. ``indent``).
+        """
         return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:

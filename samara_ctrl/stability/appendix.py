@@ -288,6 +288,18 @@ def corrected_entries(tr: TrimResult, n_nodes: int = DEFAULT_NODES) -> dict:
 
     Same arguments and errors as :func:`printed_entries`.  Entries found
     right are the printed formulas, passed through.
+
+    Parameters
+    ----------
+    tr : TrimResult
+        An equilibrium at ``psi = 0``.
+    n_nodes : int, optional
+        Gauss-Legendre nodes of the blade integrals.
+
+    Returns
+    -------
+    dict
+        ``{name: value}`` for ``A21`` ... ``A44``.
     """
     q = _Eq(tr, n_nodes)
     out = _printed(q)
@@ -328,6 +340,7 @@ class EntryCheck:
     note: str
 
     def to_dict(self) -> dict:
+        """JSON-ready dict."""
         return {
             "name": self.name, "printed": self.printed, "corrected": self.corrected,
             "ad": self.ad, "scale": self.scale,
@@ -382,6 +395,13 @@ class AppendixCheck:
         }
 
     def to_json(self, **kw) -> str:
+        """:meth:`to_dict` as a JSON string.
+
+        Parameters
+        ----------
+        **kw
+            Passed to :func:`json.dumps` (e.g. ``indent``).
+        """
         return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:
@@ -408,6 +428,17 @@ def check_appendix(tr: TrimResult, n_nodes: int = DEFAULT_NODES) -> AppendixChec
     with the same ``n_nodes``, so both sides integrate on the same nodes.
     Relative errors use ``max(|ad|, ZERO_FLOOR * max_j |ad_ij|)`` (see the
     module docstring).
+
+    Parameters
+    ----------
+    tr : TrimResult
+        An equilibrium at ``psi = 0``.
+    n_nodes : int, optional
+        Gauss-Legendre nodes of the blade integrals.
+
+    Returns
+    -------
+    AppendixCheck
 
     Raises
     ------

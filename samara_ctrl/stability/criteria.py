@@ -33,6 +33,17 @@ def cd0_bound_eq26(lam: float, r0_frac: float) -> float:
 
     ``r0_frac = r0 / R``; e.g. 2.45 at lambda = 0.25 and 3.08 at 0.28 for
     ``r0 = 0.2 R``.
+
+    Parameters
+    ----------
+    lam : float
+        Tip-speed ratio lambda.
+    r0_frac : float
+        Blade root station ``r0 / R``.
+
+    Returns
+    -------
+    float
     """
     return math.pi * lam**2 / (2.0 * r0_frac**2)
 
@@ -47,6 +58,18 @@ def cd0_bound_eq42(lam: float, chi) -> np.ndarray:
 
     ``C_D0 <= 4 pi (sqrt(1 + k^2) + k^2 / (2 (1 + k^2)) - 1)``, ``k = lambda/chi``;
     it makes the integrand of Eq. 41 (hence A34) negative at that station.
+
+    Parameters
+    ----------
+    lam : float
+        Tip-speed ratio lambda.
+    chi : float or array_like
+        Blade stations ``r / R``.
+
+    Returns
+    -------
+    ndarray
+        The bound at each station.
     """
     return _eq42(lam / np.asarray(chi, dtype=float))
 
@@ -57,6 +80,17 @@ def cd0_bound_eq44(lam: float, rf_frac: float = 0.9) -> float:
     The Eq. 42 bound grows with ``k = lambda/chi``, so its smallest value on
     the blade is at ``chi = rf`` (0.9 in the paper): 0.93 at lambda = 0.25
     and 1.15 at 0.28 (the paper prints 1.14).
+
+    Parameters
+    ----------
+    lam : float
+        Tip-speed ratio lambda.
+    rf_frac : float, optional
+        Blade tip station ``rf / R``.
+
+    Returns
+    -------
+    float
     """
     return float(_eq42(lam / rf_frac))
 
@@ -98,6 +132,7 @@ class Criterion:
                    float(margin / scale))
 
     def to_dict(self) -> dict:
+        """JSON-ready dict."""
         return {"name": self.name, "equation": self.equation, "statement": self.statement,
                 "holds": self.holds, "margin": self.margin, "relative": self.relative}
 

@@ -111,6 +111,7 @@ class EigenSweep:
         return out
 
     def to_dict(self) -> dict:
+        """JSON-ready dict: eigenvalues as real and imaginary parts, and the summary."""
         def c(a):
             return {"real": np.real(a).tolist(), "imag": np.imag(a).tolist()}
 
@@ -195,9 +196,23 @@ def eigen_sweep(spec="norberg", parameters=("mass", "radius", "f", "cd0"), span:
 class PsiSweep:
     """Steady autorotation over a range of feathering angles (Figs. 5-6).
 
-    Attributes are arrays over ``psi`` (rad): ``theta`` (rad), ``phi_dot``
-    (rad/s), ``v0`` (m/s), ``lam``, and ``stable`` (bool, eigenvalues of
-    ``A_e``); ``cd0`` is the C_D0 (drag input) of every trim.
+    Attributes
+    ----------
+    specimen : str
+    psi : ndarray, shape (n,)
+        Feathering angles (rad).
+    theta : ndarray, shape (n,)
+        Steady pitch (rad).
+    phi_dot : ndarray, shape (n,)
+        Steady yaw rate (rad/s).
+    v0 : ndarray, shape (n,)
+        Steady vertical velocity (m/s, < 0 descending).
+    lam : ndarray, shape (n,)
+        Tip-speed ratio.
+    stable : ndarray of bool, shape (n,)
+        Whether every eigenvalue of ``A_e`` has a negative real part.
+    cd0 : float
+        C_D0 (the drag input) of every trim.
     """
 
     specimen: str
@@ -210,6 +225,7 @@ class PsiSweep:
     cd0: float = math.nan
 
     def to_dict(self) -> dict:
+        """JSON-ready dict, in the units of the edges (deg, rev/s)."""
         return {"specimen": self.specimen, "psi_deg": np.degrees(self.psi).tolist(),
                 "theta_deg": np.degrees(self.theta).tolist(),
                 "phi_dot_rev_s": (self.phi_dot / (2 * np.pi)).tolist(),
