@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
-from scipy.linalg import expm
 
 from .actuators import CL_STATES
 from .reachability import LOOPS, target_trim
@@ -38,15 +37,6 @@ _CHANNELS = {"pitch": ([0], [0]), "heave": ([3], [1]), "heave-psi": ([3], [0]),
              "mimo": ([0, 3], [0, 1])}
 _OUT_NAMES = {0: "theta", 3: "v0"}
 _IN_NAMES = {0: "psi_cmd", 1: "cd0_cmd"}
-
-
-def _c2d(A, B, dt):
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    E = expm(M * dt)
-    return E[:n, :n], E[:n, n:]
 
 
 @dataclass
@@ -283,7 +273,9 @@ def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
     tr = trim if trim is not None else do_trim(cplant.params)
     lin = cplant.linearize(tr)
     outs, ins = _CHANNELS[loop]
-    Ad, Bd = _c2d(np.asarray(lin.A), np.asarray(lin.B)[:, ins], dt)
+    A, B = np.asarray(lin.A), np.asarray(lin.B)[:, ins]
+    sysd = ct.c2d(ct.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")   # exact ZOH
+    Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
     ny = len(outs)
     C = np.zeros((ny, 6))
     for r, i in enumerate(outs):
