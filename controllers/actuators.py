@@ -22,6 +22,7 @@ import control as ct
 import numpy as np
 
 from samara_ctrl.plant import DEFAULT_NODES, PARAM_NAMES, get_model
+from samara_ctrl.errors import InputError
 
 __all__ = ["FlapServo", "DragActuator", "ControlledPlant", "controlled_plant",
            "CL_STATES", "CL_INPUTS"]
@@ -50,9 +51,9 @@ class _Actuator:
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0) and not (
                     key == "rate_limit" and v == math.inf):
-                raise ValueError(f"{type(self).__name__}: {key!r} must be a positive number, got {v!r}")
+                raise InputError(f"{type(self).__name__}: {key!r} must be a positive number, got {v!r}")
         if not (math.isfinite(self.lower) and math.isfinite(self.upper) and self.lower < self.upper):
-            raise ValueError(f"{type(self).__name__}: need finite lower < upper, got "
+            raise InputError(f"{type(self).__name__}: need finite lower < upper, got "
                              f"[{self.lower!r}, {self.upper!r}]")
 
     def rhs(self, state, command):

@@ -30,6 +30,7 @@ import numpy as np
 
 from .actuators import CL_STATES
 from .reachability import LOOPS, target_trim
+from samara_ctrl.errors import InputError
 
 __all__ = ["LQRController", "design_lqr", "loop_margins"]
 
@@ -268,7 +269,7 @@ def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
     from samara_ctrl.plant import trim as do_trim
 
     if loop not in LOOPS:
-        raise ValueError(f"unknown loop {loop!r}; use one of {LOOPS}")
+        raise InputError(f"unknown loop {loop!r}; use one of {LOOPS}")
     sc = dict(DEFAULT_SCALES, **(scales or {}))
     tr = trim if trim is not None else do_trim(cplant.params)
     lin = cplant.linearize(tr)

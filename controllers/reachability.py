@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 
 from samara_ctrl.plant import TrimError, trim, trim_batch
+from samara_ctrl.errors import InputError, SamaraError
 
 __all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "target_trim",
            "LOOPS"]
@@ -28,7 +29,7 @@ __all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", 
 LOOPS = ("pitch", "heave", "heave-psi", "mimo")
 
 
-class UnreachableReference(ValueError):
+class UnreachableReference(SamaraError, ValueError):
     """A reference the actuator limits cannot hold in steady state."""
 
 
@@ -69,7 +70,7 @@ def steady_map(cplant, input: str, n: int = 121, held=None) -> SteadyMap:
         vals = np.linspace(cplant.drag.lower, cplant.drag.upper, n)
         psi, cd0 = np.full(n, tr0.psi if held is None else held), vals
     else:
-        raise ValueError(f"input must be 'psi' or 'cd0', got {input!r}")
+        raise InputError(f"input must be 'psi' or 'cd0', got {input!r}")
     bt = trim_batch(np.repeat(p.vector()[:, None], n, axis=1), psi, cd0)
     return SteadyMap(input, vals, bt.x[0], bt.x[3])
 
@@ -105,7 +106,7 @@ def reference_trim(cplant, loop: str, theta_ref: float | None = None,
         With the reachable range found from trims over the input box.
     """
     if loop not in LOOPS:
-        raise ValueError(f"unknown loop {loop!r}; use one of {LOOPS}")
+        raise InputError(f"unknown loop {loop!r}; use one of {LOOPS}")
     p = cplant.params
     tr0 = trim(p)
     if loop == "pitch":
@@ -119,7 +120,7 @@ def reference_trim(cplant, loop: str, theta_ref: float | None = None,
 
 def _solve_1d(cplant, input, output, ref, tr0):
     if ref is None or not math.isfinite(ref):
-        raise ValueError(f"a finite {output}_ref is needed for this loop, got {ref!r}")
+        raise InputError(f"a finite {output}_ref is needed for this loop, got {ref!r}")
     m = steady_map(cplant, input)
     y = m.theta if output == "theta" else m.v0
     lo, hi = m.range(output)
@@ -156,7 +157,7 @@ def _solve_1d(cplant, input, output, ref, tr0):
 def _solve_2d(cplant, theta_ref, v0_ref, tr0):
     for name, v in (("theta_ref", theta_ref), ("v0_ref", v0_ref)):
         if v is None or not math.isfinite(v):
-            raise ValueError(f"a finite {name} is needed for the mimo loop, got {v!r}")
+            raise InputError(f"a finite {name} is needed for the mimo loop, got {v!r}")
     p = cplant.params
     lb = np.array([cplant.servo.lower, cplant.drag.lower])
     ub = np.array([cplant.servo.upper, cplant.drag.upper])

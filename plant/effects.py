@@ -107,7 +107,8 @@ class Effect(Tunable):
     default_size: float = 0.0
     steady_identifiable: bool = True
 
-    def value(self, size: float, params, *, sink_speed: float | None = None) -> float:
+    def value(self, size: float, params, *, sink_speed: float | None = None,
+              psi: float = 0.0, cd0: float | None = None) -> float:
         """Model value of ``symbol`` for an effect of the given ``size``.
 
         Parameters
@@ -118,7 +119,10 @@ class Effect(Tunable):
             The specimen (with neutral effect parameters).
         sink_speed : float, optional
             ``|v0|`` (m/s) of the effect-free trim, needed by ``seed_drag``
-            only; computed from ``params`` when not given.
+            only; computed from ``params`` (at ``psi`` and ``cd0``) when not
+            given.
+        psi, cd0 : float, optional
+            Inputs of that trim (default 0 rad and the specimen's C_D0).
 
         Returns
         -------
@@ -128,8 +132,8 @@ class Effect(Tunable):
         if self.name == "seed_drag":
             if sink_speed is None:
                 from .equilibrium import trim
-                sink_speed = abs(trim(params).v0)
-            return size * 2.0 * params.mass * params.g / (params.rho * sink_speed ** 2)
+                sink_speed = abs(trim(params, psi, params.cd0_input(cd0)).v0)
+            return size * 2.0 * params.mass * params.g / (params.rho * sink_speed * sink_speed)
         if self.name == "added_mass":
             return size * params.mass
         return size

@@ -53,6 +53,7 @@ from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model, parall
 from .params import SamaraParams
 from .specimens import as_params
 from samara_ctrl._checks import real
+from samara_ctrl.errors import InputError, InputTypeError, SolverError
 
 __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
            "scaled_residual", "LAMBDA_RANGE"]
@@ -66,7 +67,7 @@ _IR = PARAM_NAMES.index("radius")
 _TIP_REF = 100.0   # m/s, reference tip speed of the scale-free evaluation
 
 
-class TrimError(RuntimeError):
+class TrimError(SolverError):
     """No steady autorotation exists or none was found (the message says why)."""
 
 
@@ -278,7 +279,7 @@ def trim_batch(p, psi=0.0, cd0=None, w=0.0, *, n_nodes: int = DEFAULT_NODES,
         p = p[:, None]
     n = p.shape[1]
     if cd0 is None:
-        raise TypeError("trim_batch needs cd0 (scalar or one per specimen)")
+        raise InputTypeError("trim_batch needs cd0 (scalar or one per specimen)")
     u = np.vstack([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in (psi, cd0, w)])
     lam, g_ref = solve_lambda(p, u, n_nodes=n_nodes, names=names, return_g=True)
     radius = p[_IR]
@@ -398,7 +399,7 @@ def _check_inputs(psi, cd0, w):
     for name, val in (("psi", psi), ("cd0", cd0), ("w", w)):
         real(name, val, what="trim input")
     if abs(psi) >= math.pi / 2:
-        raise ValueError(f"trim input 'psi' must be in (-90, 90) deg (radians: |psi| < pi/2), "
+        raise InputError(f"trim input 'psi' must be in (-90, 90) deg (radians: |psi| < pi/2), "
                          f"got {psi!r} rad")
 
 
@@ -450,7 +451,7 @@ def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: fl
         x, u, res = _newton(params, float(psi), float(cd0), float(w), x0, n_nodes)
         lam = -(x[3] - w) / (x[2] * params.radius)
     else:
-        raise ValueError(f"unknown trim method {method!r}; use 'paper' or 'newton'")
+        raise InputError(f"unknown trim method {method!r}; use 'paper' or 'newton'")
     return TrimResult(params.name, np.array(x, dtype=float), np.array(u, dtype=float),
                       float(lam), float(res), method, params, int(n_nodes))
 
@@ -497,7 +498,7 @@ def _newton(params, psi, cd0, w, x0, n_nodes):
     if x0 is not None:
         start = np.asarray(x0, dtype=float).ravel()
         if start.shape != (4,) or not np.all(np.isfinite(start)):
-            raise ValueError(f"x0 must be 4 finite numbers {STATES}, got {x0!r}")
+            raise InputError(f"x0 must be 4 finite numbers {STATES}, got {x0!r}")
         z, res = _newton_solve(model, start[[0, 2, 3]], target, p)
         if not res <= RESIDUAL_TOL:
             raise TrimError(

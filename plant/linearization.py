@@ -12,6 +12,7 @@ import numpy as np
 from .model import DEFAULT_NODES, INPUTS, get_model
 from .params import SamaraParams
 from .equilibrium import BatchTrim, TrimResult, trim
+from samara_ctrl.errors import InputError
 
 __all__ = ["linearize", "linearize_batch", "jacobians"]
 
@@ -41,7 +42,7 @@ def jacobians(x, u, params: SamaraParams, *, n_nodes: int = DEFAULT_NODES,
     model = get_model(n_nodes, with_position)
     x = np.asarray(x, dtype=float).ravel()
     if x.shape != (model.nx,):
-        raise ValueError(f"x must have {model.nx} entries {model.states}, got shape {x.shape}")
+        raise InputError(f"x must have {model.nx} entries {model.states}, got shape {x.shape}")
     out = model.jac(x, np.asarray(u, dtype=float).ravel(), params.vector())
     return tuple(np.array(m) for m in out)
 

@@ -79,6 +79,7 @@ import casadi as ca
 import numpy as np
 
 from .effects import neutral_parameters
+from samara_ctrl.errors import InputError
 
 __all__ = [
     "STATES",
@@ -236,7 +237,7 @@ class SamaraModel:
 
 def _build(n_nodes: int, with_position: bool) -> SamaraModel:
     if int(n_nodes) != n_nodes or n_nodes < 1:
-        raise ValueError(f"n_nodes must be a positive integer, got {n_nodes!r}")
+        raise InputError(f"n_nodes must be a positive integer, got {n_nodes!r}")
     xi, wi = np.polynomial.legendre.leggauss(int(n_nodes))
     states = STATES_WITH_POSITION if with_position else STATES
     x = ca.SX.sym("x", len(states))

@@ -19,11 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from .model import PARAM_DEFAULTS, PARAM_NAMES
+from samara_ctrl.errors import SamaraError
 
 __all__ = ["SamaraParams", "SpecimenError", "load_specimen_toml", "SPECIMEN_KEYS"]
 
 
-class SpecimenError(ValueError):
+class SpecimenError(SamaraError, ValueError):
     """A specimen's parameters or file are invalid (the message says which and why)."""
 
 

@@ -35,12 +35,13 @@ from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
 from .params import SamaraParams
 from .specimens import as_params
 from samara_ctrl._checks import real
+from samara_ctrl.errors import InputError, SolverError
 
 __all__ = ["SimulationError", "simulate", "integrator", "sensitivity_integrator",
            "zoh_integrator", "cvodes", "default_points"]
 
 
-class SimulationError(RuntimeError):
+class SimulationError(SolverError):
     """The integration failed or left the model's domain (the message says where)."""
 
 
@@ -154,7 +155,7 @@ def sensitivity_integrator(grid: tuple, fit: tuple = (), nuisance: tuple = (), *
     """
     unknown = [n for n in fit if n not in UP_NAMES]
     if unknown:
-        raise ValueError(f"cannot differentiate by {unknown}: not inputs or parameters of "
+        raise InputError(f"cannot differentiate by {unknown}: not inputs or parameters of "
                          f"the model ({', '.join(UP_NAMES)})")
     model = get_model(n_nodes, with_position)
     nx, nu = model.nx, len(INPUTS)
@@ -241,11 +242,11 @@ def _check_vec(name, val, n):
     try:
         arr = np.asarray(val, dtype=float).ravel()
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} numbers, got {val!r}") from None
+        raise InputError(f"{name} must be {n} numbers, got {val!r}") from None
     if arr.shape != (n,):
-        raise ValueError(f"{name} must have {n} entries, got {arr.size}")
+        raise InputError(f"{name} must have {n} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {list(arr)}")
+        raise InputError(f"{name} must be finite, got {list(arr)}")
     return arr
 
 
@@ -306,7 +307,7 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
     if t_eval is not None:
         t = np.asarray(t_eval, dtype=float).ravel()
         if t.size < 2 or t[0] != 0.0 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
-            raise ValueError("t_eval must be finite, strictly increasing, start at 0 and have "
+            raise InputError("t_eval must be finite, strictly increasing, start at 0 and have "
                              ">= 2 times")
     else:
         t_end = real("t_end", t_end, gt=0, unit="s", what="simulate")
@@ -317,7 +318,7 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
         t = np.linspace(0.0, float(t_end), n)
     x0 = np.zeros(model.nx) if x0 is None else _check_vec("x0", x0, model.nx)
     if abs(x0[0]) >= math.pi / 2:
-        raise ValueError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")
+        raise InputError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")
     cd0 = params.cd0_input(cd0)
     u = _check_vec("inputs (psi, cd0, w)", [psi, cd0, w], 3)
     F = integrator(tuple(float(v) for v in t), n_nodes=n_nodes, with_position=with_position,

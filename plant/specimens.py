@@ -17,6 +17,7 @@ import numpy as np
 
 from .model import DEFAULT_NODES
 from .params import SamaraParams, SpecimenError, load_specimen_toml
+from samara_ctrl.errors import InputError
 
 __all__ = ["CATALOGUE", "DEFAULT_SPECIMEN", "as_params", "specimen", "specimen_info", "catalogue",
            "infer_chord"]
@@ -169,7 +170,7 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
         If ``theta`` is not in (0, 90) deg or no positive chord gives it.
     """
     if not (0.0 < theta < math.pi / 2):
-        raise ValueError(f"theta must be in (0, pi/2) rad for chord inference, got {theta!r}")
+        raise InputError(f"theta must be in (0, pi/2) rad for chord inference, got {theta!r}")
     cd0 = params.cd0_input(cd0)
     p = params.replace(chord=1.0).vector()[:, None]
     u = np.array([[psi], [cd0], [0.0]])
@@ -177,7 +178,7 @@ def infer_chord(params: SamaraParams, theta: float, psi: float = 0.0, cd0: float
     lam, g = solve_lambda(p, u, n_nodes=n_nodes, names=[params.name], return_g=True)
     g_unit = float(g[0])
     if not g_unit > 0:
-        raise ValueError(f"{params.name!r}: no positive chord gives theta={math.degrees(theta):.3f} deg "
+        raise InputError(f"{params.name!r}: no positive chord gives theta={math.degrees(theta):.3f} deg "
                          f"(pitch moment has the wrong sign at lambda={lam[0]:.4g})")
     return math.tan(theta) / g_unit
 
