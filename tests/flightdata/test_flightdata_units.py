@@ -15,10 +15,9 @@ import pytest
 
 from samara_ctrl.cli import main
 from samara_ctrl.discovery import MAX_STEADY_FOLDS, Discovery
-from samara_ctrl.fitting import experimental_rows
-from samara_ctrl.flightdata import (Flight, FlightDataError, check_flights, generate_flight,
-                                    generate_steady, read_data_csv, read_flight_csv,
-                                    read_steady_csv, write_steady_csv)
+from samara_ctrl.flightdata import (Flight, FlightDataError, check_flights, experimental_rows,
+                                    generate_flight, generate_steady, read_data_csv,
+                                    read_flight_csv, read_steady_csv, write_steady_csv)
 from samara_ctrl.plant import CATALOGUE, specimen
 
 NORBERG = specimen("norberg")
