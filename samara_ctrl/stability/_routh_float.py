@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from samara_ctrl.errors import InputError
 
 __all__: list = []        # private: use samara_ctrl.stability.routh.routh_array
 
@@ -56,7 +57,7 @@ def term_sizes(a: np.ndarray) -> np.ndarray:
             r = np.roots(a)
             m = np.real(np.poly(-np.abs(r))) * abs(a[0]) if len(r) else np.array([abs(a[0])])
         if len(m) != n + 1 or not np.all(np.isfinite(m)):
-            raise ValueError("roots failed")
+            raise InputError("roots failed")
         return np.maximum(m, np.abs(a))
     except (ValueError, np.linalg.LinAlgError):
         # balance by s -> sigma s (first and last non-zero coefficient equal)

@@ -81,6 +81,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from samara_ctrl.plant import DEFAULT_NODES, TrimResult
+from samara_ctrl.errors import InputError, InputTypeError
 
 __all__ = [
     "ENTRIES", "ERRATA", "NOTES", "ZERO_FLOOR", "ERRATUM_TOL",
@@ -127,23 +128,23 @@ class _Eq:
 
     def __init__(self, tr: TrimResult, n_nodes: int):
         if not isinstance(tr, TrimResult):
-            raise TypeError(f"expected a TrimResult, got {type(tr).__name__}")
+            raise InputTypeError(f"expected a TrimResult, got {type(tr).__name__}")
         if int(n_nodes) != n_nodes or n_nodes < 1:
-            raise ValueError(f"n_nodes must be a positive integer, got {n_nodes!r}")
+            raise InputError(f"n_nodes must be a positive integer, got {n_nodes!r}")
         p = tr.params
         psi_eff = tr.psi + p.psi0
         if abs(psi_eff) > 0.0:
-            raise ValueError(
+            raise InputError(
                 f"the Appendix (Eqs. A1-A12) is for psi = 0; this trim has psi = "
                 f"{math.degrees(tr.psi):.6g} deg (psi + psi0 = {math.degrees(psi_eff):.6g} deg)")
         for key, neutral, what in (("k_lev", 1.0, "LEV lift gain"), ("cds", 0.0, "seed drag"),
                                    ("m_a", 0.0, "added mass")):
             if getattr(p, key) != neutral:
-                raise ValueError(
+                raise InputError(
                     f"the Appendix assumes the paper's model; parameter {key!r} ({what}) must be "
                     f"{neutral:g}, got {getattr(p, key)!r}")
         if abs(float(tr.x[1])) > 0.0:
-            raise ValueError(f"the Appendix linearises about theta_dot = 0, got {tr.x[1]!r}")
+            raise InputError(f"the Appendix linearises about theta_dot = 0, got {tr.x[1]!r}")
         self.theta = tr.theta
         self.phid = tr.phi_dot
         self.v = tr.v0 - tr.w                       # air-relative, < 0 descending

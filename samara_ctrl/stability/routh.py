@@ -59,6 +59,7 @@ import numpy as np
 
 from . import _routh_exact, _routh_float
 from ._routh_float import NDIR, NeedExact, ldexp, term_sizes
+from samara_ctrl.errors import InputError
 
 __all__ = ["RouthResult", "routh_array"]
 
@@ -247,34 +248,34 @@ class RouthResult:
 # ----------------------------------------------------------------------
 def _validate(coeffs) -> np.ndarray:
     if isinstance(coeffs, (str, bytes)):
-        raise ValueError("coeffs must be a sequence of real numbers, got a string")
+        raise InputError("coeffs must be a sequence of real numbers, got a string")
     try:
         seq = list(np.asarray(coeffs, dtype=object).ravel()) if np.ndim(coeffs) <= 1 else None
     except Exception as exc:  # pragma: no cover - exotic inputs
-        raise ValueError(f"coeffs must be a sequence of real numbers ({exc})") from None
+        raise InputError(f"coeffs must be a sequence of real numbers ({exc})") from None
     if seq is None:
-        raise ValueError(f"coeffs must be one-dimensional, got shape {np.shape(coeffs)}")
+        raise InputError(f"coeffs must be one-dimensional, got shape {np.shape(coeffs)}")
     if np.ndim(coeffs) == 0:
-        raise ValueError("coeffs must be a sequence of coefficients, got a scalar")
+        raise InputError("coeffs must be a sequence of coefficients, got a scalar")
     if len(seq) == 0:
-        raise ValueError("coeffs is empty: need at least 2 coefficients (degree >= 1)")
+        raise InputError("coeffs is empty: need at least 2 coefficients (degree >= 1)")
     out = []
     for i, c in enumerate(seq):
         if isinstance(c, (bool, np.bool_)) or not isinstance(c, numbers.Number):
-            raise ValueError(f"coefficient {i} ({c!r}) is not a real number")
+            raise InputError(f"coefficient {i} ({c!r}) is not a real number")
         if isinstance(c, numbers.Complex) and not isinstance(c, numbers.Real):
             if complex(c).imag != 0:
-                raise ValueError(f"coefficient {i} ({c!r}) is not real: the Routh test "
+                raise InputError(f"coefficient {i} ({c!r}) is not real: the Routh test "
                                  "applies to real polynomials only")
             c = complex(c).real
         c = float(c)
         if not math.isfinite(c):
-            raise ValueError(f"coefficient {i} is not finite ({c!r})")
+            raise InputError(f"coefficient {i} is not finite ({c!r})")
         out.append(c)
     if len(out) < 2:
-        raise ValueError(f"need at least 2 coefficients (degree >= 1), got {len(out)}")
+        raise InputError(f"need at least 2 coefficients (degree >= 1), got {len(out)}")
     if out[0] == 0:
-        raise ValueError("leading coefficient is zero: strip leading zeros so that "
+        raise InputError("leading coefficient is zero: strip leading zeros so that "
                          "coeffs[0] is the non-zero coefficient of the highest power")
     return np.array(out, dtype=float)
 
@@ -392,17 +393,17 @@ def routh_array(coeffs, *, eps: float | None = None, tol: float | None = None,
         tol = DEFAULT_TOL
     if isinstance(tol, bool) or not (isinstance(tol, numbers.Real) and math.isfinite(tol)
                                      and 0 <= tol < 1):
-        raise ValueError(f"tol must be a finite number in [0, 1), got {tol!r}")
+        raise InputError(f"tol must be a finite number in [0, 1), got {tol!r}")
     tol = float(tol)
     if eps is None:
         eps_val = DEFAULT_EPS * scale
     else:
         if isinstance(eps, bool) or not (isinstance(eps, numbers.Real)
                                          and math.isfinite(eps) and eps > 0):
-            raise ValueError(f"eps must be a positive finite number, got {eps!r}")
+            raise InputError(f"eps must be a positive finite number, got {eps!r}")
         eps_val = float(eps)
     if not (isinstance(exact, bool) or exact == "auto"):
-        raise ValueError(f"exact must be 'auto', True or False, got {exact!r}")
+        raise InputError(f"exact must be 'auto', True or False, got {exact!r}")
 
     res = _run(a, tol, eps_val, exact)
     if res["approx"]:
@@ -508,7 +509,7 @@ def _run(a: np.ndarray, tol: float, eps_val: float, exact, fallible: bool = Fals
         if exact is False:
             if fallible:
                 return None
-            raise ValueError(f"routh_array(exact=False) cannot evaluate this array in "
+            raise InputError(f"routh_array(exact=False) cannot evaluate this array in "
                              f"floating point: {exc}; use exact='auto' (the default) or "
                              "exact=True") from None
         built = _routh_exact.build(a_s, dirs, tol, eps_s, E)

@@ -25,6 +25,7 @@ import numpy as np
 from samara_ctrl.plant import DEFAULT_NODES
 
 from .analysis import decompose
+from samara_ctrl.errors import InputError
 
 __all__ = ["eig_distance", "EigenSweep", "eigen_sweep", "PsiSweep", "psi_sweep"]
 
@@ -159,13 +160,13 @@ def eigen_sweep(spec="norberg", parameters=("mass", "radius", "f", "cd0"), span:
 
     p = as_params(spec)
     if not (0 < span < 1):
-        raise ValueError(f"span must be in (0, 1), got {span!r}")
+        raise InputError(f"span must be in (0, 1), got {span!r}")
     factors = np.linspace(1 - span, 1 + span, int(n))
     cd0_nom = p.cd0_input(cd0)
     cols, cd0s = [], []
     for name in parameters:
         if name != "cd0" and name not in PARAM_NAMES:
-            raise ValueError(f"unknown parameter {name!r}; use 'cd0' or one of {PARAM_NAMES}")
+            raise InputError(f"unknown parameter {name!r}; use 'cd0' or one of {PARAM_NAMES}")
         P = np.repeat(p.vector()[:, None], factors.size, axis=1)
         c = np.full(factors.size, cd0_nom)
         if name == "cd0":
