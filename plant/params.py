@@ -250,13 +250,6 @@ class SamaraParams:
         return base.replace(**params)
 
 
-def params_vector(base: SamaraParams, params: dict | None = None) -> np.ndarray:
-    """Parameter vector of ``base`` updated by a ``params`` dict (fast path)."""
-    if not params:
-        return base.vector()
-    return SamaraParams.from_params(base, params).vector()
-
-
 def load_specimen_toml(path) -> tuple[SamaraParams, dict]:
     """Read a specimen TOML file.
 
