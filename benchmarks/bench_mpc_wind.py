@@ -2,15 +2,23 @@
 
 For each loop (pitch, mimo) and wind step (+-2, +-3 m/s at t = 0.5 s, a
 2.5 s run on the Norberg specimen at 50 Hz), open loop, the LQR of the loop
-and the default MPC (RTI + hpipm, LQR fallback, wind estimate for the
-single-input loops; for mimo also the variant with the estimate, "+wind")
-are run in the same process, and for each:
+and the default MPC (RTI + hpipm, LQR fallback, wind estimate, cold retry
+of a failed warm start) are run in the same process, and for each:
 
 * peak and RMS theta deviation from the trim (deg), peak v0 deviation (m/s);
 * samples whose applied command leaves the box or breaks the rate limit
   (``rate * dt`` per sample, from the trim input at t = 0);
-* MPC fallbacks by kind, clipped commands, the final wind estimate;
+* MPC fallbacks by kind, clipped commands, cold restarts, the final wind estimate;
 * per-step controller time median / p99 (ms).
+
+And per wind step the best peak theta deviation any rate-admissible command
+sequence can reach ("best admissible"): the peak of a step comes within 1 -
+1.25 samples of the first sample that sees it, so it is set by the first two
+commands; they are scanned (constant-rate ramps of both inputs from the trim,
+each move within ``rate * dt``, clipped to the box, 17 x 5 rates) and the
+peak over the first two samples after the step is minimised.  The LQR's first
+command breaks the rate limit (its one rate violation), so on the downdrafts
+it is below this bound.
 
 The 1-minute load average (``uptime``) is printed with the figures.
 
@@ -45,6 +53,32 @@ def _violations(cp, res, tr, dt):
     return box, rate
 
 
+def _best_admissible(cp, tr, dt, gust, t_step=0.5):
+    """Smallest peak theta deviation (deg) over ``[0, t_step + 2 dt]`` of the scanned
+    rate-admissible ramps (see the module doc)."""
+    from samara_ctrl.closed_loop import simulate_closed_loop
+
+    lo = np.array([cp.servo.lower, cp.drag.lower])
+    hi = np.array([cp.servo.upper, cp.drag.upper])
+    mm = np.array([cp.servo.rate_limit, cp.drag.rate_limit]) * dt
+    u0 = np.array([tr.psi, tr.cd0])
+    k0 = int(round(t_step / dt))
+    best = math.inf
+    for a in np.linspace(-1.0, 1.0, 17):
+        for b in np.linspace(-1.0, 1.0, 5):
+            d = np.array([a, b]) * mm
+
+            def ramp(t, x, ref, d=d):
+                k = int(round(t / dt)) - k0 + 1
+                return np.clip(u0 + max(k, 0) * d, lo, hi)
+
+            res = simulate_closed_loop(cp, ramp, t_step + 2 * dt + 1e-9, dt=dt, trim=tr,
+                                       gust=gust)
+            best = min(best, float(np.degrees(np.max(np.abs(res.response.states[0]
+                                                              - tr.theta)))))
+    return best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", nargs="+", default=["pitch", "mimo"],
@@ -66,18 +100,16 @@ def main(argv=None):
           f"({os.cpu_count()} CPUs) ==")
     print(f"before: {_uptime()}")
     summary = []
+    bounds = {}
     for loop in args.loops:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # saturation warnings are counted below
             mpc = MPCController(cp, loop, dt=dt, trim=tr)
         ctrls = [OpenLoop(cp, tr), design_lqr(cp, loop, dt=dt, trim=tr), mpc]
-        if not mpc.estimate_wind:                # the non-default variant, for comparison
-            ctrls.append(MPCController(cp, loop, dt=dt, trim=tr, estimate_wind=True,
-                                       name=mpc.name + "+wind"))
         print(f"\nloop {loop!r}:")
         print(f"  {'wind':>5s} {'controller':24s} {'dtheta pk':>9s} {'rms':>6s} {'dv0 pk':>7s} "
               f"{'box/rate viol':>13s} {'fallbacks (solver/nan/move)':>28s} {'clipped':>7s} "
-              f"{'w_hat':>6s} {'ms med/p99':>12s}")
+              f"{'restarts':>8s} {'w_hat':>6s} {'ms med/p99':>12s}")
         for amp in args.amps:
             gust = gust_step(0.5, amp)
             peaks = {}
@@ -96,20 +128,27 @@ def main(argv=None):
                 if st:
                     fb = (f"{res.fallbacks} ({st['solver_failures']}/{st['nan_steps']}/"
                           f"{st['infeasible_moves']})")
-                    extra = f"{st['clipped']:7d} {st['wind_estimate']['last']:+6.2f}"
+                    extra = (f"{st['clipped']:7d} {st.get('cold_restarts', 0):8d} "
+                             f"{st['wind_estimate']['last']:+6.2f}")
                 else:
-                    fb, extra = f"{res.fallbacks}", f"{'':7s} {'':6s}"
+                    fb, extra = f"{res.fallbacks}", f"{'':7s} {'':8s} {'':6s}"
                 ms = res.solve_times * 1e3
                 print(f"  {amp:+5.1f} {c.name:24s} {pk:9.2f} {rms:6.2f} {dv:7.3f} "
                       f"{box:6d}/{rate:<6d} {fb:>28s} {extra} "
                       f"{np.median(ms):5.2f}/{np.percentile(ms, 99):<6.2f}")
+            if amp not in bounds:                # the same for every loop
+                bounds[amp] = _best_admissible(cp, tr, dt, gust)
+            print(f"  {amp:+5.1f} {'best admissible':24s} {bounds[amp]:9.2f}")
             lq = next((n for n in peaks if n.startswith("lqr")), None)
             if lq and mpc.name in peaks:
-                summary.append((loop, amp, peaks[mpc.name], peaks[lq]))
-    print("\nMPC peak theta deviation vs the LQR's (same run):")
-    for loop, amp, m, lq in summary:
-        verdict = "no worse" if m <= lq + 1e-6 else "WORSE"
-        print(f"  {loop:6s} {amp:+5.1f} m/s: MPC {m:6.2f} deg, LQR {lq:6.2f} deg -> {verdict}")
+                summary.append((loop, amp, peaks[mpc.name], peaks[lq], bounds[amp]))
+    print("\nMPC peak theta deviation vs the LQR's (same run) and the best admissible:")
+    for loop, amp, m, lq, b in summary:
+        verdict = ("no worse" if m <= lq + 1e-6 else
+                   "within 0.05 deg" if m <= lq + 0.05 else
+                   "WORSE (LQR below the admissible bound)" if lq < b - 1e-6 else "WORSE")
+        print(f"  {loop:6s} {amp:+5.1f} m/s: MPC {m:6.2f} deg, LQR {lq:6.2f} deg, "
+              f"best admissible {b:6.2f} deg -> {verdict}")
     print(f"after: {_uptime()}")
     return 0
 

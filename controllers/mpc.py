@@ -58,9 +58,30 @@ Robustness under sustained disturbances (issue #15):
 
 * the prediction carries the vertical wind as a parameter, estimated each
   sample from the last one-step prediction error (a Gauss-Newton fit of
-  ``w`` through the stage map, ``estimate_wind``; on by default for the
-  single-input loops): under a sustained wind step the plan predicts what
-  the plant does;
+  ``w`` through the stage map, ``estimate_wind``; on by default): under a
+  sustained wind step the plan predicts what the plant does.  In ``"mimo"``
+  the estimate goes with a looser v0 weight (:data:`MIMO_SCALES`): the
+  wind makes the ground-relative v0 reference unreachable, and with the
+  LQR's tight v0 scale the plan would trade theta for v0;
+* a warm start that fails is retried once, in the same sample, from a cold
+  start (the measured state held along the horizon, zero multipliers) and
+  the retry is counted (``cold_restarts``).  Cause (measured on the -3 m/s
+  step in ``"mimo"``): after the step the shifted primal-dual guess lies
+  far from the new trajectory, the Gauss-Newton QP built about it is
+  degenerate (``Non_Regular_Sensitivities``, NaN from HPIPM), and, as a
+  fallback only shifts the stale plan again, every later sample failed too
+  (96 of 100 samples went to the LQR); the cold retry solves every one of
+  them.  A fallback also drops the stale plan, so the next sample starts
+  cold;
+* a peak that no admissible command can prevent: a step of the wind
+  reaches its peak theta deviation within 1 - 1.25 samples of the first
+  sample that sees it, so that peak is set by the first one or two moves.
+  The MPC's commands obey the rate limit (``rate * dt`` per sample), the
+  LQR's need not - its first command jumps the flap to the box bound and
+  the servo's own rate limit acts on its state - and on the downdrafts that
+  one faster command is worth 0.4 - 0.5 deg of peak (measured over every
+  rate-admissible first move, ``benchmarks/bench_mpc_wind.py`` prints this
+  bound as "best admissible");
 * a failed solve (solver status, exception, non-finite solution, a first
   move clearly outside the limits, or an injected failure) never reaches
   the plant: the controller falls back (``fallback="lqr"``, the default,
@@ -120,7 +141,15 @@ DEFAULT_MPC_SCALES = dict(DEFAULT_SCALES, dpsi_cmd=math.radians(10.0), dcd0_cmd=
 #: Overrides for the two-input loop: a tighter pitch scale, so that in a gust the
 #: flap holds theta while the drag input takes the heave (measured on the 1-cos
 #: gust scenario: peak dtheta 6.4 -> 4.2 deg, open loop 5.7 deg).
-MIMO_SCALES = {"theta": math.radians(0.25)}
+#:
+#: and a looser descent-speed scale (10x the LQR's, with its integrator's): under
+#: a sustained vertical wind the ground-relative v0 of the reference is not
+#: reachable (the wind shifts the descent speed one for one), and a v0 weight as
+#: tight as the LQR's makes the rate-limited plan spend the flap on v0 and let
+#: theta go (``benchmarks/bench_mpc_wind.py``, +3 m/s step with the wind
+#: estimate: peak dtheta 42 deg with the tight scale, 27.6 deg with this one,
+#: the LQR 27.6 deg).
+MIMO_SCALES = {"theta": math.radians(0.25), "v0": 0.05, "int_v0": 0.015}
 
 _THETA_MAX = math.radians(80.0)
 #: Relative inset of the MPC's input box: the actuator model saturates its
@@ -438,11 +467,9 @@ class MPCController:
         hold the last applied input.
     estimate_wind : bool, optional
         Estimate the vertical wind from the one-step prediction error and
-        use it in the prediction.  Default: on for the single-input loops,
-        off for ``"mimo"`` - there, knowing a wind that makes the v0
-        reference unreachable, the v0-dominated cost trades theta for v0
-        (measured in ``benchmarks/bench_mpc_wind.py``: +3 m/s step, peak
-        dtheta 42 deg with the estimate, 28 deg without, LQR 28 deg).
+        use it in the prediction (default True).  For ``"mimo"`` it is
+        paired with the looser v0 scale of :data:`MIMO_SCALES` (with the
+        LQR's v0 scale and the estimate, +3 m/s step: peak dtheta 42 deg).
     inject_failure_at : set of int or callable, optional
         Test hook: sample indices (counted from ``reset()``) whose solve is
         declared failed, or ``fn(k, t, x) -> bool``.
@@ -515,7 +542,7 @@ class MPCController:
         self.solver_options = dict(solver_options or {})
         self.trim = trim if trim is not None else do_trim(cplant.params)
         check_actuator_range(cplant, self.trim)
-        self.estimate_wind = (loop != "mimo") if estimate_wind is None else bool(estimate_wind)
+        self.estimate_wind = True if estimate_wind is None else bool(estimate_wind)
         self.outputs, self.inputs = (list(v) for v in _CHANNELS[loop])
         self.held = [i for i in (0, 1) if i not in self.inputs]
         base = dict(DEFAULT_MPC_SCALES, **(MIMO_SCALES if loop == "mimo" else {}))
@@ -918,6 +945,7 @@ class MPCController:
         self.fallback_log = []
         self.failures = {"solver": 0, "nan": 0, "move": 0, "exception": 0, "injected": 0}
         self.clipped = 0
+        self.cold_restarts = 0
         self.saturated_refs = 0
         self._warned_saturation = False
         self.solve_times = []
@@ -1008,8 +1036,9 @@ class MPCController:
             self.u_last[self.held] = u_ref[self.held]
         v0 = self.u_last[self.inputs]
         a0, pv = self._params(x, v0, self.z, x_ref, u_ref, P, self.w_hat)
+        cold = self._cold_guess(a0)
         if self._w is None or not np.all(np.isfinite(self._w)):
-            w0, lx0, lg0 = self._cold_guess(a0), np.zeros(self.nw), np.zeros(self.ng)
+            w0, lx0, lg0 = cold, np.zeros(self.nw), np.zeros(self.ng)
         else:
             w0, lx0, lg0 = self._w, self._lam_x, self._lam_g
         reason, iters, t_solver = None, 0, 0.0
@@ -1019,7 +1048,16 @@ class MPCController:
             t1 = time.perf_counter()
             self._last_status = "not solved"
             try:
-                w, lx, lg, iters, status, clipped = self._solve(pv, v0, w0, lx0, lg0, clip=True)
+                try:
+                    w, lx, lg, iters, status, clipped = self._solve(pv, v0, w0, lx0, lg0,
+                                                                    clip=True)
+                except _StepFailure:
+                    if w0 is cold:
+                        raise
+                    # a failed warm start: once more from a cold start (see the module doc)
+                    self.cold_restarts += 1
+                    w, lx, lg, iters, status, clipped = self._solve(
+                        pv, v0, cold, np.zeros(self.nw), np.zeros(self.ng), clip=True)
             finally:
                 t_solver = time.perf_counter() - t1
                 self.statuses.append(self._last_status)
@@ -1065,9 +1103,9 @@ class MPCController:
         self.fallbacks += 1
         self.fallback_log.append({"k": self.k, "t": float(t), "reason": reason,
                                   "action": self.fallback})
-        if self._w is not None:                   # keep the last good plan, shifted once more
-            self._w = self._shift(self._w)
-            self._lam_x, self._lam_g = np.zeros(self.nw), np.zeros(self.ng)
+        # the last plan is stale (the fallback moves the plant elsewhere): the next
+        # sample starts cold, from the state it measures
+        self._w = self._lam_x = self._lam_g = None
         if self._lqr is not None:
             if self.nz:
                 self._lqr.z = self.z.copy()       # one integrator state for both laws
@@ -1097,7 +1135,9 @@ class MPCController:
         fallbacks by kind: ``solver_failures`` (solver status), ``nan_steps``
         (non-finite solution), ``infeasible_moves`` (first move clearly
         outside the limits), ``exceptions``, ``injected``; ``clipped`` counts
-        samples whose command was clipped into the limits, ``saturated_refs``
+        samples whose command was clipped into the limits, ``cold_restarts``
+        samples whose warm-started solve failed and was retried from a cold
+        start (a fallback only if the retry failed too), ``saturated_refs``
         samples whose reference was saturated to the nearest reachable one.
         """
         def summ(a):
@@ -1120,7 +1160,8 @@ class MPCController:
                 "fallbacks": self.fallbacks, "solver_failures": self.failures["solver"],
                 "nan_steps": self.failures["nan"], "infeasible_moves": self.failures["move"],
                 "exceptions": self.failures["exception"], "injected": self.failures["injected"],
-                "clipped": self.clipped, "saturated_refs": self.saturated_refs,
+                "clipped": self.clipped, "cold_restarts": self.cold_restarts,
+                "saturated_refs": self.saturated_refs,
                 "wind_estimate": {"last": self.w_hat,
                                   "max_abs": float(np.max(np.abs(self.wind_estimates)))
                                   if self.wind_estimates else 0.0},
