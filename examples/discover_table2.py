@@ -34,7 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from samara_ctrl.discovery import Discovery  # noqa: E402
-from samara_ctrl.fitting import experimental_rows  # noqa: E402
+from samara_ctrl.discovery.calibration import experimental_rows  # noqa: E402
 from samara_ctrl.plant import CATALOGUE  # noqa: E402
 
 

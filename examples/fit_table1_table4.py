@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from samara_ctrl.fitting import fit_catalogue, paper_objective, paper_steady  # noqa: E402
+from samara_ctrl.discovery.calibration import fit_catalogue, paper_objective, paper_steady  # noqa: E402
 from samara_ctrl.plant import CATALOGUE, specimen, specimen_info  # noqa: E402
 
 TWO_PI = 2 * math.pi

@@ -6,7 +6,12 @@ specimen so that the modelled steady state ``(theta, phi_dot, v0)`` matches
 the measured one (Table 1 / Table 2); Sec. 3.3 also frees the feathering
 angle ``psi`` (Table 4).  The paper used steepest descent and does not state
 its objective; here the objective is stated and minimised with
-:func:`scipy.optimize.least_squares`.
+:func:`scipy.optimize.least_squares` by the one steady-state fit of the
+toolbox (:class:`samara_ctrl.discovery.equilibria.SteadyRows`, exact
+implicit-function sensitivities), within the bounds of the registry
+(:data:`samara_ctrl.plant.effects.CALIBRATION`) -- the same fit the steady
+discrepancy workflow uses for its baseline.  ``samara_ctrl.fitting`` is
+this module under its former name.
 
 Objective
 ---------
@@ -54,10 +59,18 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from .plant import (CATALOGUE, SamaraParams, SpecimenError, TrimError, TrimResult, specimen,
-                    specimen_info, trim)
+from samara_ctrl.errors import InputError, InputTypeError
+from samara_ctrl.plant import (CATALOGUE, SamaraParams, TrimError, TrimResult, specimen,
+                               specimen_info, trim)
+from samara_ctrl.plant.effects import CALIBRATION
+
+from .equilibria import STEADY_CHANNELS, SteadyRows
+
+
+def _flight(**kw):
+    from samara_ctrl.flightdata import Flight
+    return Flight(**kw)
 
 __all__ = ["FIT_NAMES", "CHANNELS", "PSI_BOUND", "SteadyFit", "fit_steady", "fit_catalogue",
            "relative_residuals", "steady_objective", "experimental_steady", "experimental_rows",
@@ -66,13 +79,12 @@ __all__ = ["FIT_NAMES", "CHANNELS", "PSI_BOUND", "SteadyFit", "fit_steady", "fit
 #: Parameters :func:`fit_steady` can fit.
 FIT_NAMES = ("f", "cd0", "psi")
 #: Measured channels of a steady state, in residual order.
-CHANNELS = ("theta", "phi_dot", "v0")
-#: Bound on a fitted feathering angle (rad): |psi| < 15 deg, the range of Sec. 3.3.
-PSI_BOUND = math.radians(15.0)
+CHANNELS = STEADY_CHANNELS
+#: Bound on a fitted feathering angle (rad): |psi| < 15 deg, the range of Sec. 3.3
+#: (the registry's, :data:`samara_ctrl.plant.effects.CALIBRATION`).
+PSI_BOUND = CALIBRATION["psi"].upper
 #: Residual returned to the optimiser where no trim exists (each channel).
 _FAIL_RESIDUAL = 1e3
-#: Positive lower bound of f and C_D0 as a fraction of their start values.
-_POS_FLOOR = 1e-6
 
 
 # ---------------------------------------------------------------------------
@@ -85,15 +97,15 @@ def _weights(weights) -> np.ndarray:
     if isinstance(weights, dict):
         unknown = sorted(set(weights) - set(CHANNELS))
         if unknown:
-            raise ValueError(f"unknown weight channel(s) {unknown}; channels are {list(CHANNELS)}")
+            raise InputError(f"unknown weight channel(s) {unknown}; channels are {list(CHANNELS)}")
         w = np.array([weights.get(k, 1.0) for k in CHANNELS], dtype=float)
     else:
         w = np.asarray(weights, dtype=float).ravel()
         if w.shape != (len(CHANNELS),):
-            raise ValueError(f"weights must be 3 numbers for {list(CHANNELS)} or a dict, "
+            raise InputError(f"weights must be 3 numbers for {list(CHANNELS)} or a dict, "
                              f"got {weights!r}")
     if not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
-        raise ValueError(f"weights must be finite and >= 0 with at least one > 0, got {weights!r}")
+        raise InputError(f"weights must be finite and >= 0 with at least one > 0, got {weights!r}")
     return w
 
 
@@ -140,7 +152,7 @@ def experimental_rows(names=None) -> list:
         ``theta``, ``phi_dot``, ``v0``; ``source`` ``"table2:<name>"``), in
         order; pass ``specimens=names`` to :meth:`Discovery.fit`.
     """
-    from .flightdata import Flight
+    from samara_ctrl.flightdata import Flight
     rows = []
     for name in (CATALOGUE if names is None else names):
         theta, phi_dot, v0 = experimental_steady(name)
@@ -167,7 +179,7 @@ def paper_objective(name, which: str = "table2", weights=None) -> float:
 
 def _check_which(which):
     if which not in ("table2", "table4"):
-        raise ValueError(f"which must be 'table2' (fit f, C_D0 at psi = 0) or 'table4' "
+        raise InputError(f"which must be 'table2' (fit f, C_D0 at psi = 0) or 'table4' "
                          f"(fit f, C_D0 and psi), got {which!r}")
 
 
@@ -302,17 +314,17 @@ def _check_measurement(theta_exp, phi_dot_exp, v0_exp):
     vals = {"theta_exp": theta_exp, "phi_dot_exp": phi_dot_exp, "v0_exp": v0_exp}
     for key, val in vals.items():
         if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-            raise TypeError(f"{key} must be a number, got {val!r}")
+            raise InputTypeError(f"{key} must be a number, got {val!r}")
         if not math.isfinite(float(val)):
-            raise ValueError(f"{key} must be finite, got {val!r}")
+            raise InputError(f"{key} must be finite, got {val!r}")
     if not 0.0 < theta_exp < math.pi / 2:
-        raise ValueError(f"theta_exp must be in (0, pi/2) rad (a pitch angle of 0-90 deg), "
+        raise InputError(f"theta_exp must be in (0, pi/2) rad (a pitch angle of 0-90 deg), "
                          f"got {theta_exp!r} rad")
     if not phi_dot_exp > 0:
-        raise ValueError(f"phi_dot_exp must be > 0 rad/s (the model's autorotation spins with "
+        raise InputError(f"phi_dot_exp must be > 0 rad/s (the model's autorotation spins with "
                          f"phi_dot > 0), got {phi_dot_exp!r}")
     if not v0_exp < 0:
-        raise ValueError(f"v0_exp must be < 0 m/s (a descending samara; v0 is positive up), "
+        raise InputError(f"v0_exp must be < 0 m/s (a descending samara; v0 is positive up), "
                          f"got {v0_exp!r}")
     return float(theta_exp), float(phi_dot_exp), float(v0_exp)
 
@@ -323,11 +335,11 @@ def _check_fit(fit):
     fit = tuple(fit)
     unknown = [k for k in fit if k not in FIT_NAMES]
     if unknown:
-        raise ValueError(f"unknown fit parameter(s) {unknown}; fit may name {list(FIT_NAMES)}")
+        raise InputError(f"unknown fit parameter(s) {unknown}; fit may name {list(FIT_NAMES)}")
     if not fit:
-        raise ValueError(f"fit must name at least one of {list(FIT_NAMES)}")
+        raise InputError(f"fit must name at least one of {list(FIT_NAMES)}")
     if len(set(fit)) != len(fit):
-        raise ValueError(f"fit names a parameter twice: {list(fit)}")
+        raise InputError(f"fit names a parameter twice: {list(fit)}")
     return fit
 
 
@@ -338,20 +350,20 @@ def _start_values(params, fit, psi, x0):
     elif isinstance(x0, dict):
         unknown = sorted(set(x0) - set(fit))
         if unknown:
-            raise ValueError(f"x0 names {unknown}, which are not fitted (fit={list(fit)})")
+            raise InputError(f"x0 names {unknown}, which are not fitted (fit={list(fit)})")
         start = {k: float(x0.get(k, base[k])) for k in fit}
     else:
         arr = np.asarray(x0, dtype=float).ravel()
         if arr.shape != (len(fit),):
-            raise ValueError(f"x0 must give {len(fit)} value(s) for {list(fit)}, got {x0!r}")
+            raise InputError(f"x0 must give {len(fit)} value(s) for {list(fit)}, got {x0!r}")
         start = dict(zip(fit, map(float, arr)))
     for k, v in start.items():
         if not math.isfinite(v):
-            raise ValueError(f"start value of {k!r} must be finite, got {v!r}")
+            raise InputError(f"start value of {k!r} must be finite, got {v!r}")
         if k in ("f", "cd0") and not v > 0:
-            raise ValueError(f"start value of {k!r} must be > 0, got {v!r}")
+            raise InputError(f"start value of {k!r} must be > 0, got {v!r}")
         if k == "psi" and not abs(v) < PSI_BOUND:
-            raise ValueError(f"start value of 'psi' must satisfy |psi| < 15 deg, "
+            raise InputError(f"start value of 'psi' must satisfy |psi| < 15 deg, "
                              f"got {math.degrees(v):.4g} deg")
     return start
 
@@ -369,12 +381,15 @@ def fit_steady(params: SamaraParams, theta_exp: float, phi_dot_exp: float, v0_ex
     over ``y = (theta, phi_dot, v0)``, with equal weights by default; the
     model values are :func:`samara_ctrl.plant.trim` at ``(psi, cd0)`` for
     the specimen with ``f`` replaced.  Minimised by
-    :func:`scipy.optimize.least_squares` (trust-region reflective, 3-point
-    finite-difference Jacobian) in scaled variables ``value / scale``
-    (scale: the start value for ``f`` and ``C_D0``, 1 deg for ``psi``)
-    under the bounds ``f > 0``, ``C_D0 > 0``, ``|psi| <= 15 deg``.  Where no
-    trim exists (e.g. ``C_D0`` too large for autorotation) the optimiser
-    sees a large residual; the returned fit is always a verified trim.
+    :func:`scipy.optimize.least_squares` (trust-region reflective with the
+    exact implicit-function Jacobian of the trim,
+    :class:`~samara_ctrl.discovery.equilibria.SteadyRows`) in scaled
+    variables ``value / scale`` (scales and bounds from
+    :data:`samara_ctrl.plant.effects.CALIBRATION`: the specimen's ``f`` and
+    ``C_D0`` as scale, ``0.02 f <= f <= 20 f``, the registry's ``C_D0``
+    range, ``|psi| <= 15 deg``).  Where no trim exists (e.g. ``C_D0`` too
+    large for autorotation) the optimiser sees a large residual; the
+    returned fit is always a verified trim.
 
     Parameters
     ----------
@@ -405,61 +420,41 @@ def fit_steady(params: SamaraParams, theta_exp: float, phi_dot_exp: float, v0_ex
 
     Raises
     ------
-    ValueError, TypeError
-        Bad measurement (not finite, theta outside (0, 90) deg,
+    InputError, InputTypeError
+        (ValueError, TypeError) Bad measurement (not finite, theta outside (0, 90) deg,
         ``phi_dot_exp <= 0``, ``v0_exp >= 0``), unknown fit name, bad
         weights or start values.
     TrimError
         If no trim exists at the start values or at the optimum.
     """
     if not isinstance(params, SamaraParams):
-        raise TypeError(f"params must be a SamaraParams (see samara_ctrl.plant.specimen), "
-                        f"got {type(params).__name__}")
+        raise InputTypeError(f"params must be a SamaraParams (see samara_ctrl.plant.specimen), "
+                             f"got {type(params).__name__}")
     y_exp = np.array(_check_measurement(theta_exp, phi_dot_exp, v0_exp))
     fit = _check_fit(fit)
     w = _weights(weights)
-    sqrt_w = np.sqrt(w)
     if isinstance(psi, bool) or not isinstance(psi, (int, float, np.floating, np.integer)) \
             or not math.isfinite(float(psi)):
-        raise ValueError(f"psi must be a finite number (rad), got {psi!r}")
+        raise InputError(f"psi must be a finite number (rad), got {psi!r}")
     if "psi" not in fit and not abs(psi) < math.pi / 2:
-        raise ValueError(f"psi must be in (-90, 90) deg, got {psi!r} rad")
+        raise InputError(f"psi must be in (-90, 90) deg, got {psi!r} rad")
     start = _start_values(params, fit, psi, x0)
-    scales = {k: (abs(v) if k != "psi" else math.radians(1.0)) for k, v in start.items()}
     trim_kw = {} if n_nodes is None else {"n_nodes": int(n_nodes)}
-
-    def values(z):
-        vals = {"f": params.f, "cd0": params.cd0, "psi": float(psi)}
-        vals.update({k: float(zk) * scales[k] for k, zk in zip(fit, z)})
-        return vals
 
     def model_trim(vals):
         p = params.replace(f=vals["f"], cd0=vals["cd0"])
         return trim(p, vals["psi"], vals["cd0"], **trim_kw)
 
-    n_calls = [0]
-
-    def unweighted(z):
-        n_calls[0] += 1
-        try:
-            tr = model_trim(values(z))
-        except (TrimError, SpecimenError):
-            return np.full(len(CHANNELS), _FAIL_RESIDUAL)
-        return relative_residuals([tr.theta, tr.phi_dot, tr.v0], y_exp)
-
-    def resid(z):
-        return sqrt_w * unweighted(z)
-
-    # the start must trim: a clear error now beats a silent failed fit
-    model_trim(values([start[k] / scales[k] for k in fit]))
-
-    z0 = np.array([start[k] / scales[k] for k in fit])
-    lo = np.array([_POS_FLOOR if k != "psi" else -PSI_BOUND / scales[k] for k in fit])
-    hi = np.array([np.inf if k != "psi" else PSI_BOUND / scales[k] for k in fit])
-    z0 = np.clip(z0, lo + 1e-12, hi - 1e-12)
-    sol = least_squares(resid, z0, jac="3-point", bounds=(lo, hi), method="trf",
-                        x_scale=1.0, ftol=1e-14, xtol=1e-14, gtol=1e-14, max_nfev=400)
-    vals = values(sol.x)
+    nominal = {"f": params.f, "cd0": params.cd0, "psi": float(psi)}
+    model_trim({**nominal, **start})   # the start must trim: a clear error beats a failed fit
+    row = _flight(t=None, channels=dict(zip(CHANNELS, map(float, y_exp))),
+                 inputs={"psi": float(psi)}, source=params.name)
+    rows = SteadyRows([row], [params], n_nodes=trim_kw.get("n_nodes", _default_nodes()),
+                      weights=w)
+    sol = rows.solve(None, [0], tunables=[k for k in FIT_NAMES if k in fit], start=start)
+    names, free = sol["names"], sol["free"]
+    vals = dict(nominal)
+    vals.update({nm: float(v) for (nm, _), v in zip(names, sol["values"])})
     try:
         tr = model_trim(vals)       # the final, verified trim
     except TrimError as exc:
@@ -467,7 +462,10 @@ def fit_steady(params: SamaraParams, theta_exp: float, phi_dot_exp: float, v0_ex
                         f"{ {k: vals[k] for k in fit} } where no trim exists: {exc}") from exc
     y = np.array([tr.theta, tr.phi_dot, tr.v0])
     r = relative_residuals(y, y_exp)
-    jac = _central_jacobian(unweighted, sol.x, lo, hi)
+    # the unweighted Jacobian d r_k / d z_j (exact) in the order of ``fit``
+    _, dY = rows.predict(names, sol["values"], [0])
+    scale = dict(zip([names[j][0] for j in free], sol["scale"]))
+    cols = {names[j][0]: dY[0][:, j] * scale[names[j][0]] / np.abs(y_exp) for j in free}
     return SteadyFit(
         specimen=params.name,
         fitted={k: vals[k] for k in fit},
@@ -478,24 +476,18 @@ def fit_steady(params: SamaraParams, theta_exp: float, phi_dot_exp: float, v0_ex
         residuals=dict(zip(CHANNELS, map(float, r))),
         weights=dict(zip(CHANNELS, map(float, w))),
         objective=float(np.sum(w * r**2)),
-        success=bool(sol.status > 0 and np.all(np.abs(sol.fun) < _FAIL_RESIDUAL)),
-        message=str(sol.message),
-        n_evaluations=int(n_calls[0]),
-        jacobian=jac,
-        scales=scales,
-        active_bounds=tuple(k for k, a in zip(fit, sol.active_mask) if a != 0),
+        success=bool(sol["success"] and np.all(np.abs(sol["r"]) < _FAIL_RESIDUAL)),
+        message=str(sol["message"]),
+        n_evaluations=sol["nfev"] + 2,
+        jacobian=np.column_stack([cols[k] for k in fit]),
+        scales={k: float(scale[k]) for k in fit},
+        active_bounds=tuple(nm for nm, _ in sol["at_bound"]),
     )
 
 
-def _central_jacobian(fun, z, lo, hi, h=1e-6):
-    """Central-difference Jacobian of ``fun`` at ``z`` (one-sided at a bound)."""
-    cols = []
-    for j in range(len(z)):
-        zp, zm = z.copy(), z.copy()
-        zp[j] = min(z[j] + h, hi[j])
-        zm[j] = max(z[j] - h, lo[j])
-        cols.append((fun(zp) - fun(zm)) / (zp[j] - zm[j]))
-    return np.column_stack(cols)
+def _default_nodes():
+    from samara_ctrl.plant import DEFAULT_NODES
+    return DEFAULT_NODES
 
 
 def fit_catalogue(which: str = "table2", *, weights=None) -> list[SteadyFit]:

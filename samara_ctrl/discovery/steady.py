@@ -1,15 +1,10 @@
-"""Steady-state path of the discrepancy workflow (measured equilibria).
+"""Steady rows (measured equilibria) as a discovery problem.
 
 Used by :meth:`samara_ctrl.discovery.Discovery.fit` when the data are steady
 rows (a CSV without a ``t`` column, :func:`~samara_ctrl.flightdata.read_steady_csv`).
-
-Model of the data
------------------
-Each row is one measured equilibrium ``y = (theta, phi_dot, v0)`` (any
-subset) of one specimen at its commanded ``psi``.  The prediction is the
-model's trim (:func:`samara_ctrl.plant.trim_batch`, the one model) and its
-sensitivity is exact, by the implicit function theorem at the equilibrium:
-``dx/dq = -f_x^{-1} f_q`` with ``f_x``, ``f_q`` the model's AD Jacobians.
+The model of the data, the exact implicit-function sensitivities and the
+least squares are :class:`~samara_ctrl.discovery.equilibria.SteadyRows`;
+this class adds the discovery interface (:class:`~.problem.Problem`).
 
 Rows may come from several specimens (``specimens=``): every specimen has its
 own tunables ``f`` and ``C_D0`` (the paper's per-specimen calibration), and a
@@ -24,52 +19,37 @@ noise level is unknown and profiled out: ``BIC = n ln(RSS / n) + k ln n``.
 
 Held-out data
 -------------
-One specimen: leave one row out (fit on the others, predict it).  Several
-specimens: leave one specimen out -- the shared effect parameter is fitted
-on the others, and the held-out specimen's own ``f`` and ``C_D0`` are
-refitted on its rows with that parameter fixed; its remaining misfit is the
-held-out residual.  A candidate with no sensitivity at equilibrium
-(``added_mass``: nothing accelerates) is reported as not identifiable from
-steady data and is not scored.
+One specimen: leave one row out (fit on the others, predict it), or
+interleaved folds of more than ``MAX_STEADY_FOLDS`` rows
+(:class:`~.splitters.LeaveOneRowOut`).  Several specimens: leave one
+specimen out (:class:`~.splitters.LeaveOneSpecimenOut`) -- the shared
+effect parameter is fitted on the others, and the held-out specimen's own
+``f`` and ``C_D0`` are refitted on its rows with that parameter fixed; its
+remaining misfit is the held-out residual.  A candidate with no sensitivity
+at equilibrium (``added_mass``: nothing accelerates) is reported as not
+identifiable from steady data and is not scored.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-import numbers
 
-import casadi as ca
 import numpy as np
-from scipy.optimize import least_squares
 
-from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, TrimError, get_model, trim_batch
+from samara_ctrl.plant import DEFAULT_NODES, PARAM_NAMES
+
+from .candidates import CANDIDATES, bound_hits, candidate_effect
+from .equilibria import STEADY_CHANNELS, SteadyRows
+from .problem import DiscoveryError, Problem, equation_summary
+from .results import FitResult
+from .selection import bic, bic_profiled
+from .splitters import LeaveOneRowOut, LeaveOneSpecimenOut
 
 __all__ = ["SteadyProblem", "STEADY_CHANNELS"]
 
-STEADY_CHANNELS = ("theta", "phi_dot", "v0")
-_STATE_INDEX = {"theta": 0, "phi_dot": 2, "v0": 3}
-_FAIL = 1e3
-#: Smallest |measured value| (SI) that a relative residual divides by: 0.1 deg,
-#: 0.1 rad/s, 1 mm/s.
-_MIN_ABS = {"theta": math.radians(0.1), "phi_dot": 0.1, "v0": 1e-3}
 
-
-@functools.lru_cache(maxsize=8)
-def _steady_jac(n_nodes: int, n: int) -> ca.Function:
-    """``(x, u, p) -> (f_x, f_u, f_p)`` of the model, mapped over ``n`` columns."""
-    model = get_model(n_nodes)
-    x = ca.SX.sym("x", 4)
-    u = ca.SX.sym("u", len(INPUTS))
-    p = ca.SX.sym("p", len(PARAM_NAMES))
-    xd = model.f(x, u, p)
-    fun = ca.Function("samara_steady_jac", [x, u, p],
-                      [ca.jacobian(xd, x), ca.jacobian(xd, u), ca.jacobian(xd, p)])
-    return fun.map(n, "serial")
-
-
-class SteadyProblem:
-    """Rows of measured equilibria, grouped by specimen.
+class SteadyProblem(SteadyRows, Problem):
+    """Rows of measured equilibria, grouped by specimen (see the module docstring).
 
     Parameters
     ----------
@@ -80,198 +60,368 @@ class SteadyProblem:
     sigma : dict, optional
         Relative noise standard deviation per channel (e.g. ``{"v0": 0.03}``);
         None: unknown, profiled.
+    n_nodes : int, optional
+        Quadrature nodes of the model.
     """
 
+    kind = "steady"
+
     def __init__(self, rows, specs, sigma=None, n_nodes: int = DEFAULT_NODES):
-        self.rows = list(rows)
-        self.n_nodes = n_nodes
-        keys, self.groups, self.specs = {}, [], []
-        for sp in specs:
-            key = (sp.name, tuple(sp.vector()))
-            if key not in keys:
-                keys[key] = len(self.specs)
-                self.specs.append(sp)
-            self.groups.append(keys[key])
-        self.groups = np.array(self.groups)
-        names = [s.name for s in self.specs]
-        if len(set(names)) != len(names):
-            raise ValueError(f"two different specimens share a name in {names}; name them apart")
-        self.group_names = names
-        n = len(self.rows)
-        self.y = np.full((n, 3), np.nan)
-        self.psi = np.zeros(n)
-        for i, r in enumerate(self.rows):
-            for c, v in r.channels.items():
-                if not abs(v) > _MIN_ABS[c]:
-                    raise ValueError(
-                        f"{r.source}: measured {c} = {v!r} is too close to 0 for a relative "
-                        f"error (|{c}| must exceed {_MIN_ABS[c]:g} SI); an autorotating samara "
-                        f"cones, spins and sinks")
-                self.y[i, STEADY_CHANNELS.index(c)] = v
-            self.psi[i] = r.inputs.get("psi", 0.0)
-        cd0s = {r.inputs["cd0"] for r in self.rows if "cd0" in r.inputs}
-        if len(cd0s) > 1:
-            raise ValueError(f"{self.rows[0].source}: rows command different 'cd0' inputs "
-                             f"{sorted(cd0s)}; the discrepancy workflow calibrates C_D0 itself "
-                             f"and cannot use a varying C_D0 command; drop the column")
-        self.mask = np.isfinite(self.y)
-        self.known_sigma = sigma is not None
-        sig = np.ones(3)
-        if sigma is not None:
-            unknown = sorted(set(sigma) - set(STEADY_CHANNELS))
-            if unknown:
-                raise ValueError(f"unknown sigma channel(s) {unknown}; steady channels are "
-                                 f"{list(STEADY_CHANNELS)}")
-            for c, s in sigma.items():
-                if isinstance(s, bool) or not isinstance(s, numbers.Real) \
-                        or not (math.isfinite(s) and s > 0):
-                    raise ValueError(f"sigma[{c!r}] must be a positive relative noise level, "
-                                     f"got {s!r}")
-            missing = [c for c in STEADY_CHANNELS if self.mask[:, STEADY_CHANNELS.index(c)].any()
-                       and c not in sigma]
-            if missing:
-                raise ValueError(f"sigma gives no noise level for measured channel(s) {missing}")
-            sig = np.array([sigma.get(c, 1.0) for c in STEADY_CHANNELS])
-        self.sigma = sig                                    # relative
-        self.truth = None
-        if all(r.truth for r in self.rows):
-            self.truth = np.array([[r.truth[c] for c in STEADY_CHANNELS] for r in self.rows])
+        super().__init__(rows, specs, sigma, n_nodes)
+        self.every = np.arange(len(self.rows))
+        if len(self.specs) >= 2:
+            self.splitter = LeaveOneSpecimenOut(self.groups)
+        else:
+            self.splitter = LeaveOneRowOut(len(self.rows))
+        self.holdout = self.splitter.description
+        self.heldout_relative = {}
+
+    def validate(self, base):
+        """Check the rows against the specimens and that they can test an effect.
+
+        Parameters
+        ----------
+        base : SamaraParams
+            The nominal specimen (for the unit checks).
+
+        Raises
+        ------
+        FlightDataError
+            Rows in a foreign unit, repeated or far from any equilibrium.
+        DiscoveryError
+            Too few measured values for the tunables and an effect.
+        """
+        from samara_ctrl.flightdata import check_flights
+        check_flights(self.rows, base, [self.specs[g] for g in self.groups])
+        G, n_rows, n_obs = len(self.specs), len(self.rows), int(self.mask.sum())
+        if G >= 2:
+            rich = [g for g in range(G) if self.mask[self.groups == g].sum() > 2]
+            if len(rich) < 2:
+                raise DiscoveryError(
+                    f"steady data: {len(rich)} specimen(s) have more than 2 measured values; "
+                    f"a specimen's own f and C_D0 fit 2 values exactly, so a shared effect "
+                    f"parameter needs at least 2 such specimens (one to fit it while another "
+                    f"is held out); measure theta, phi_dot and v0")
+        elif n_rows < 2 or n_obs - int(self.mask.sum(axis=1).max()) <= 3:
+            raise DiscoveryError(
+                f"steady data: {n_rows} row(s) with {n_obs} measured values of one specimen "
+                f"are too few to test an effect with f, C_D0 and one effect parameter on "
+                f"held-out rows; give at least 2 rows (e.g. at several psi) with theta, "
+                f"phi_dot and v0")
+        if n_obs <= 2 * G + 1:
+            raise DiscoveryError(f"steady data: {n_obs} measured values for {2 * G} tunables "
+                                 f"(f and C_D0 per specimen) leave no degree of freedom to "
+                                 f"test an effect; add rows or channels")
 
     # ------------------------------------------------------------------
-    def layout(self, extra, groups, shared=True):
-        """Names, start, bounds and scale of the fitted vector for ``groups``."""
-        names, start, lo, hi, scale = [], [], [], [], []
-        for g in groups:
-            sp = self.specs[g]
-            for nm, v, b in (("f", sp.f, (0.02 * sp.f, 20 * sp.f)), ("cd0", sp.cd0, (1e-4, 10.0))):
-                names.append((nm, g))
-                start.append(v)
-                lo.append(b[0])
-                hi.append(b[1])
-                scale.append(v)
-        if extra is not None:
-            for g in ([None] if shared else groups):
-                names.append((extra.name, g))
-                start.append(extra.neutral)
-                lo.append(extra.bounds[0])
-                hi.append(extra.bounds[1])
-                scale.append(extra.scale)
-        return names, np.array(start), np.array(lo), np.array(hi), np.array(scale)
+    def folds(self) -> list:
+        """Held-out splits: ``(training rows, held-out rows)`` index arrays.
 
-    def predict(self, names, values, rows):
-        """Model equilibria of ``rows`` and their sensitivities to ``values``.
-
-        Returns ``(Y, dY)`` with ``Y`` of shape (len(rows), 3) and ``dY`` of
-        shape (len(rows), 3, len(values)), or ``(None, None)`` if a row has no
-        equilibrium at these values.
+        Returns
+        -------
+        list
         """
-        rows = np.asarray(rows)
-        n = rows.size
-        P = np.empty((len(PARAM_NAMES), n))
-        U = np.zeros((len(INPUTS), n))
-        U[0] = self.psi[rows]
-        cols = []                                           # (row k, j, kind, index)
-        for k, i in enumerate(rows):
-            g = self.groups[i]
-            P[:, k] = self.specs[g].vector()
-        for j, (nm, g) in enumerate(names):
-            sel = np.ones(n, bool) if g is None else (self.groups[rows] == g)
-            if nm == "cd0":
-                U[1, sel] = values[j]
-                cols.append((sel, j, "u", 1))
-            elif nm == "w":
-                U[2, sel] = values[j]
-                cols.append((sel, j, "u", 2))
+        return self.splitter.split()
+
+    def identifiable(self, name) -> bool:
+        """Whether candidate ``name`` moves any equilibrium of the rows.
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+
+        Returns
+        -------
+        bool
+        """
+        extra = candidate_effect(name)
+        return extra is None or self.moves(extra, self.every)
+
+    def fit(self, name, train=None) -> FitResult:
+        """Fit candidate ``name`` on rows ``train`` (default all).
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+        train : array_like of int, optional
+            Rows.
+
+        Returns
+        -------
+        FitResult
+        """
+        rows = self.every if train is None else train
+        return self._result(name, self.solve(candidate_effect(name), rows))
+
+    def _result(self, name, fr):
+        """FitResult of one steady fit (labelled parameters, covariance)."""
+        names, v, free = fr["names"], fr["values"], fr["free"]
+        r, J = fr["r"], fr["J"]
+        n, k = r.size, len(free)
+        rss = float(r @ r)
+        if self.known_sigma:
+            b = bic(rss, k, n)
+            s2 = max(1.0, rss / max(n - k, 1))
+        else:
+            b = bic_profiled(rss, k, n)
+            s2 = rss / max(n - k, 1)
+        cov = np.linalg.pinv(J.T @ J) * s2
+        sd = np.sqrt(np.maximum(np.diag(cov), 0)) * fr["scale"]
+        labels = [self.label(nm) for nm in names]
+        params = {labels[j]: float(v[j]) for j in range(len(names))}
+        stderr = {labels[free[j]]: float(sd[j]) for j in range(k)}
+        corr = {}
+        extra = CANDIDATES[name]
+        for a in range(k):
+            for c in range(a + 1, k):
+                la, lb = labels[free[a]], labels[free[c]]
+                if len(self.specs) > 1 and extra not in (la, lb):
+                    continue            # several specimens: only the effect's correlations
+                den = math.sqrt(max(cov[a, a] * cov[c, c], 1e-300))
+                corr[f"{la}~{lb}"] = float(cov[a, c] / den)
+        msg = fr["message"] + (f"; at bound: {[self.label(b) for b in fr['at_bound']]}"
+                               if fr["at_bound"] else "")
+        hits = bound_hits([labels[j] for j in free], [v[j] for j in free],
+                          [(fr["lower"][j], fr["upper"][j]) for j in free])
+        return FitResult(name, params, stderr, corr, rss, n, k, b, fr["success"], msg,
+                         at_bound=hits)
+
+    def residuals(self, fit, test=None) -> list:
+        """Relative errors of a fit per row (NaN where unmeasured).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fit of this problem (all specimens).
+        test : array_like of int, optional
+            Rows (default all).
+
+        Returns
+        -------
+        ndarray, shape (rows, 3)
+        """
+        extra = candidate_effect(fit.name)
+        names, *_ = self.layout(extra, list(range(len(self.specs))))
+        vals = np.array([fit.parameters[self.label(nm)] for nm in names])
+        return self.relative_errors(names, vals, self.every if test is None else test)[0]
+
+    @staticmethod
+    def gap(residuals, test=None) -> dict:
+        """RMS relative error per channel and over all channels.
+
+        Parameters
+        ----------
+        residuals : ndarray, shape (rows, 3)
+            Relative errors (NaN where unmeasured).
+        test : optional
+            Unused (the rows are those of ``residuals``).
+
+        Returns
+        -------
+        dict
+        """
+        rel = residuals
+        gap = {c: float(np.sqrt(np.nanmean(rel[:, k] ** 2)))
+               for k, c in enumerate(STEADY_CHANNELS) if np.isfinite(rel[:, k]).any()}
+        gap["all"] = float(np.sqrt(np.nanmean(rel ** 2)))
+        return gap
+
+    def score(self, name, fit) -> dict:
+        """Held-out score of ``name`` over the folds (keeps the held-out relative errors).
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+        fit : FitResult
+            Its fit on all rows.
+
+        Returns
+        -------
+        dict
+        """
+        extra = candidate_effect(name)
+        n_rows, several = len(self.rows), len(self.specs) >= 2
+        rel = np.full((n_rows, 3), np.nan)
+        tru = np.full((n_rows, 3), np.nan)
+        r_ho = []
+        for train, fold in self.folds():
+            if several:
+                fixed = None
+                if extra is not None:
+                    ft = self.solve(extra, train)
+                    fixed = {(extra.symbol, None): ft["values"][-1]}
+                fh = self.solve(extra, fold, fixed=fixed)
             else:
-                ip = PARAM_NAMES.index(nm)
-                P[ip, sel] = values[j]
-                cols.append((sel, j, "p", ip))
-        try:
-            bt = trim_batch(P, U[0], U[1], U[2], n_nodes=self.n_nodes)
-        except TrimError:
-            return None, None
-        A, Bu, Bp = (np.asarray(m) for m in _steady_jac(self.n_nodes, n)(bt.x, U, P))
-        # mapped outputs are column blocks per row: (4, w n) -> (n, 4, w)
-        A, Bu, Bp = (m.reshape(4, n, -1).transpose(1, 0, 2) for m in (A, Bu, Bp))
-        rhs = np.zeros((n, 4, len(names)))
-        for sel, j, kind, idx in cols:
-            rhs[sel, :, j] = (Bu if kind == "u" else Bp)[sel, :, idx]
-        try:
-            dx = -np.linalg.solve(A, rhs)                  # implicit function theorem
-        except np.linalg.LinAlgError:
-            return None, None
-        return bt.x[[0, 2, 3]].T, dx[:, [0, 2, 3], :]
+                fh = self.solve(extra, train)
+            r_ho.append(self.residual(fh["names"], fh["values"], fold)[0])
+            rl, tr = self.relative_errors(fh["names"], fh["values"], fold)
+            rel[fold] = rl
+            if tr is not None:
+                tru[fold] = tr
+        r_ho = np.concatenate(r_ho)
+        self.heldout_relative[name] = rel
+        out = {"identifiable": True, "bic": fit.bic, "holdout_chi2": float(r_ho @ r_ho),
+               "gap": self.gap(rel), "parameters": fit.parameters}
+        if self.truth is not None:
+            out["truth_gap"] = self.gap(tru)
+        return out
 
-    def residual(self, names, values, rows):
-        """Stacked residuals ``(model - y) / (|y| sigma)`` over measured entries, and Jacobian."""
-        rows = np.asarray(rows)
-        Y, dY = self.predict(names, values, rows)
-        m = self.mask[rows]
-        den = np.abs(self.y[rows]) * self.sigma
-        if Y is None:
-            return np.full(int(m.sum()), _FAIL), np.zeros((int(m.sum()), len(names)))
-        r = ((Y - self.y[rows]) / np.where(m, den, 1.0))[m]
-        J = (dY / np.where(m, den, 1.0)[:, :, None])[m]
-        return r, J
+    def not_identifiable(self, name) -> dict:
+        """The score entry of a candidate that moves no equilibrium.
 
-    def fit(self, extra, rows, *, shared=True, fixed=None):
-        """Least squares of the tunables of the rows' specimens (and ``extra``).
+        Parameters
+        ----------
+        name : str
+            Candidate.
 
-        ``fixed`` maps names (tuples) to values held constant (e.g. the shared
-        effect parameter in a held-out refit).
+        Returns
+        -------
+        dict
         """
-        rows = np.asarray(rows)
-        groups = sorted(set(self.groups[rows].tolist()))
-        names, start, lo, hi, scale = self.layout(extra, groups, shared)
-        fixed = dict(fixed or {})
-        free = [j for j, nm in enumerate(names) if nm not in fixed]
-        all_names = names
-        full = np.array([fixed.get(nm, 0.0) for nm in names], dtype=float)
+        return {"identifiable": False, "bic": None, "holdout_chi2": None, "gap": None,
+                "parameters": None,
+                "note": f"{CANDIDATES[name]} does not move any equilibrium: not "
+                        f"identifiable from steady data"}
 
-        def values(z):
-            v = full.copy()
-            v[free] = z * scale[free]
-            return v
+    def noise_floor(self, final) -> dict:
+        """The relative noise per channel (given), or the selected fit's scatter.
 
-        cache = {}
+        Parameters
+        ----------
+        final : FitResult
+            The selected fit.
 
-        def ev(z):
-            key = z.tobytes()
-            if key not in cache:
-                cache.clear()
-                r, J = self.residual(all_names, values(z), rows)
-                cache[key] = (r, J[:, free] * scale[free])
-            return cache[key]
+        Returns
+        -------
+        dict
+        """
+        if self.known_sigma:
+            out = {c: float(self.sigma[k]) for k, c in enumerate(STEADY_CHANNELS)
+                   if self.mask[:, k].any()}
+            out["all"] = float(np.sqrt(np.mean(
+                (np.broadcast_to(self.sigma, self.mask.shape)[self.mask]) ** 2)))
+            return out
+        return {"all": float(math.sqrt(final.chi2 / max(final.n - final.k, 1))),
+                "note": "estimated from the selected fit's residual scatter (no sigma given)"}
 
-        z0 = np.clip(start[free] / scale[free], lo[free] / scale[free] + 1e-9,
-                     hi[free] / scale[free] - 1e-9)
-        sol = least_squares(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
-                            bounds=(lo[free] / scale[free], hi[free] / scale[free]),
-                            method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=200)
-        r, J = ev(sol.x)
-        v = values(sol.x)
-        at_bound = [names[free[j]] for j in range(len(free))
-                    if sol.x[j] <= lo[free[j]] / scale[free[j]] + 1e-6
-                    or sol.x[j] >= hi[free[j]] / scale[free[j]] - 1e-6]
-        return {"names": names, "values": v, "free": free, "r": r, "J": J, "scale": scale[free],
-                "success": bool(sol.success), "message": sol.message, "at_bound": at_bound,
-                "rows": rows}
+    def truth_gap(self, scores, effect):
+        """``{"before", "after"}`` gaps against the clean values, or None.
 
-    def label(self, nm):
-        """Readable parameter name: ``f`` or ``f[norberg]`` with several specimens."""
-        name, g = nm
-        if g is None or len(self.specs) == 1:
-            return name
-        return f"{name}[{self.group_names[g]}]"
+        Parameters
+        ----------
+        scores : dict
+            Scores by candidate.
+        effect : str
+            The selected candidate.
 
-    def identifiable(self, extra, rows):
-        """Whether ``extra`` moves any equilibrium (at the nominal tunables)."""
-        rows = np.asarray(rows)
-        groups = sorted(set(self.groups[rows].tolist()))
-        names, start, *_ = self.layout(extra, groups)
-        Y, dY = self.predict(names, start, rows)
-        if Y is None:
-            return True
-        s = np.abs(dY[:, :, -1] * extra.scale / np.abs(Y))
-        return bool(np.nanmax(s) > 1e-9)
+        Returns
+        -------
+        dict or None
+        """
+        if self.truth is None:
+            return None
+        return {"before": scores["none"]["truth_gap"], "after": scores[effect]["truth_gap"]}
+
+    def localise(self, fit) -> dict:
+        """The baseline's relative errors by channel, row and equation.
+
+        Parameters
+        ----------
+        fit : FitResult
+            The recalibrated baseline.
+
+        Returns
+        -------
+        dict
+        """
+        rel = self.residuals(fit)
+        unit_scale = self.sigma if self.known_sigma else np.ones(3)
+        measured = [(k, c) for k, c in enumerate(STEADY_CHANNELS) if self.mask[:, k].any()]
+        channels = {c: float(np.sqrt(np.nanmean((rel[:, k] / unit_scale[k]) ** 2)))
+                    for k, c in measured}
+        mean_rel = {c: float(np.nanmean(rel[:, k])) for k, c in measured}
+        keys = [r.source for r in self.rows]
+        if len(set(keys)) < len(keys):              # repeated sources: make the keys unique
+            keys = [f"{src} (row {i})" for i, src in enumerate(keys)]
+        rows = {key: {c: (None if not np.isfinite(rel[i, k]) else float(rel[i, k]))
+                      for k, c in enumerate(STEADY_CHANNELS)}
+                for i, key in enumerate(keys)}
+        equations, worst = equation_summary(channels)
+        allv = float(np.sqrt(np.nanmean((rel / unit_scale) ** 2)))
+        return {"unit": ("RMS of the baseline relative error / sigma (1 = at the noise floor)"
+                         if self.known_sigma else
+                         "RMS of the baseline relative error (model - measured) / |measured|"),
+                "channels": channels, "mean_relative_error": mean_rel, "rows": rows,
+                "phases": {"first transient": None, "settling": None, "steady state": allv},
+                "equations": equations, "worst_channel": max(channels, key=channels.get),
+                "worst_phase": "steady state", "worst_equation": worst}
+
+    def augmented(self, final):
+        """The specimen(s) with the selected fit's ``f``, ``cd0`` and effect parameter.
+
+        Parameters
+        ----------
+        final : FitResult
+            The selected fit.
+
+        Returns
+        -------
+        SamaraParams or dict of SamaraParams
+            One specimen: its params; several: a dict by specimen name.
+        """
+        extra, fp, G = CANDIDATES[final.name], final.parameters, len(self.specs)
+
+        def plant(g):
+            sp = self.specs[g]
+            kw = {nm: fp[self.label((nm, g))] for nm in ("f", "cd0")}
+            if extra in PARAM_NAMES:
+                kw[extra] = fp[extra]
+            return sp.replace(**kw)
+
+        return plant(0) if G == 1 else {sp.name: plant(g) for g, sp in enumerate(self.specs)}
+
+    def required_effect(self, candidate_names) -> dict:
+        """Per specimen, the size of each candidate that would explain its rows alone.
+
+        Parameters
+        ----------
+        candidate_names : sequence of str
+            Candidates to solve for.
+
+        Returns
+        -------
+        dict
+            See :meth:`samara_ctrl.discovery.Discovery.required_effect`.
+
+        Raises
+        ------
+        DiscoveryError
+            If a specimen has fewer than 3 measured values.
+        """
+        out = {}
+        for g, sp in enumerate(self.specs):
+            sel = np.flatnonzero(self.groups == g)
+            n_val = int(self.mask[sel].sum())
+            if n_val < 3:
+                raise DiscoveryError(f"specimen {sp.name!r}: {n_val} measured value(s) cannot "
+                                     f"determine f, C_D0 and an effect parameter; give theta, "
+                                     f"phi_dot and v0")
+            res = {}
+            for name in candidate_names:
+                extra = candidate_effect(name)
+                if extra is not None and not self.moves(extra, sel):
+                    continue
+                fr = self.solve(extra, sel)
+                rel, _ = self.relative_errors(fr["names"], fr["values"], sel)
+                entry = {"residual_rms": float(np.sqrt(np.nanmean(rel ** 2))),
+                         "f": float(fr["values"][0]), "cd0": float(fr["values"][1])}
+                if extra is not None:
+                    entry.update(parameter=extra.symbol, value=float(fr["values"][-1]),
+                                 at_bound=(extra.symbol, None) in fr["at_bound"]
+                                 or (extra.symbol, g) in fr["at_bound"])
+                res[name] = entry
+            out[sp.name] = res
+        return out

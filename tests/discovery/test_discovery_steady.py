@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from samara_ctrl.cli import main
 from samara_ctrl.discovery import CANDIDATES, Discovery
-from samara_ctrl.discovery_steady import SteadyProblem
-from samara_ctrl.fitting import experimental_rows, fit_catalogue
+from samara_ctrl.discovery import SteadyProblem
+from samara_ctrl.discovery.calibration import experimental_rows, fit_catalogue
 from samara_ctrl.flightdata import (Flight, FlightDataError, generate_flight, generate_steady,
                                     read_data_csv, write_steady_csv)
 from samara_ctrl.plant import CATALOGUE, specimen, trim

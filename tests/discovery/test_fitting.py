@@ -1,4 +1,4 @@
-"""Steady-state fitting of f, C_D0 (and psi): samara_ctrl.fitting.
+"""Steady-state fitting of f, C_D0 (and psi): samara_ctrl.discovery.calibration.
 
 (a) synthetic round trips recover known parameters; (b) on the catalogue the
 fit matches the Table 2 experiments at least as well as the paper's own
@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from samara_ctrl.fitting import (
+from samara_ctrl.discovery.calibration import (
     PSI_BOUND,
     SteadyFit,
     experimental_steady,

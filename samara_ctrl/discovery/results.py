@@ -1,0 +1,127 @@
+"""Result dataclasses of the discrepancy workflow (JSON via :class:`~samara_ctrl.results.JSONResult`).
+
+:class:`FitResult`
+    one fitted model (the baseline or a candidate);
+:class:`DiscoveryResult`
+    the whole outcome, as :meth:`Discovery.report` returns it (its
+    :meth:`~samara_ctrl.results.JSONResult.to_dict` is the ``discover
+    --json`` file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from samara_ctrl.results import JSONResult
+
+__all__ = ["FitResult", "DiscoveryResult"]
+
+
+@dataclass
+class FitResult(JSONResult):
+    """One fitted model (baseline or a candidate).
+
+    Attributes
+    ----------
+    name : str
+        Candidate name (``"none"`` for the baseline).
+    parameters : dict
+        Estimates by label (SI).
+    stderr : dict
+        Standard errors by label.
+    correlation : dict
+        ``"a~b"``: correlation of two estimates.
+    chi2 : float
+        Sum of squared normalised residuals (RSS for steady data without sigma).
+    n : int
+        Number of residuals.
+    k : int
+        Number of fitted values (with the per-flight initial states).
+    bic : float
+        Bayesian information criterion.
+    success : bool
+        The optimiser converged.
+    message : str
+        The optimiser's message.
+    nuisance : list
+        Per flight, the fitted initial-state offsets (not in the JSON).
+    at_bound : list of dict
+        Fitted parameters at (within ``AT_BOUND_TOL`` of) a bound of the
+        search range: ``{"parameter", "estimate", "bound", "limit"}``.
+    """
+
+    name: str
+    parameters: dict
+    stderr: dict
+    correlation: dict
+    chi2: float
+    n: int
+    k: int
+    bic: float
+    success: bool
+    message: str
+    nuisance: list = field(default_factory=list, metadata={"json": False})
+    at_bound: list = field(default_factory=list)
+
+
+@dataclass
+class DiscoveryResult(JSONResult):
+    """The outcome of :meth:`Discovery.fit`, field by field as in its JSON report.
+
+    Attributes
+    ----------
+    effect : str
+        Selected effect, or ``"none"``.
+    verdict : str
+        The outcome in words.
+    indistinguishable_from : list of str
+        Qualifying candidates the data cannot tell apart from ``effect``.
+    at_bound : list of dict
+        The selected fit's parameters at a bound of the search range.
+    parameters : dict
+        ``{label: {"estimate", "stderr"}}`` of the selected fit.
+    effect_parameter : str or None
+        The model symbol the effect adds.
+    correlation : dict
+        Correlations of the selected fit's estimates.
+    gap_before, gap_after : dict
+        Held-out normalised RMS per channel (and ``all``), baseline and selection.
+    gap_shrink : float or None
+        ``gap_before["all"] / gap_after["all"]``.
+    noise_floor : dict
+        The noise level in the unit of the gap.
+    gap_vs_truth : dict or None
+        ``before``/``after`` gaps against the clean signal (generated data).
+    holdout : str
+        How data were held out.
+    selection_rule : dict
+        The rule applied.
+    data : str
+        ``"transient"`` or ``"steady"``.
+    candidates : list of dict
+        Per candidate: score, ``delta_bic``, ``holdout_improvement``, gap,
+        parameters, ``at_bound`` (and ``identifiable``/``note``).
+    localisation : dict
+        Where the baseline misses.
+    elapsed_s : float
+        Run time (s).
+    """
+
+    effect: str
+    verdict: str
+    indistinguishable_from: list
+    at_bound: list
+    parameters: dict
+    effect_parameter: object
+    correlation: dict
+    gap_before: dict
+    gap_after: dict
+    gap_shrink: object
+    noise_floor: dict
+    gap_vs_truth: object
+    holdout: str
+    selection_rule: dict
+    data: str
+    candidates: list
+    localisation: dict
+    elapsed_s: float

@@ -1,0 +1,514 @@
+"""Transient flights as a discovery problem: CVODES with forward sensitivities.
+
+Each flight is predicted by the one model from its release state at its
+constant ``psi``; the fitted vector is the calibration tunables ``f``,
+``C_D0`` (and the candidate's parameter or input, from the effect registry),
+plus every initial state of every flight as a nuisance offset.  The
+integrator and its forward sensitivities come from
+:func:`samara_ctrl.plant.simulation.sensitivity_integrator`.
+
+Held out: each flight in turn (:class:`~.splitters.LeaveOneFlightOut`,
+warm-started from the all-data fit, the held-out flight's initial states
+refitted with the globals fixed), or the last 40 % of a single flight
+(:class:`~.splitters.TimeSplit`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES
+from samara_ctrl.plant.effects import EFFECTS
+from samara_ctrl.plant.simulation import sensitivity_integrator
+
+from .candidates import bound_hits, fitted_symbols, search_bounds, tunable
+from .problem import DiscoveryError, Problem, equation_summary
+from .results import FitResult
+from .selection import bic
+from .splitters import LeaveOneFlightOut, TimeSplit
+
+__all__ = ["TransientProblem", "noise_estimate", "PHASES"]
+
+#: Optimiser scale of each fitted initial-state offset (rad, rad/s, rad/s, m/s).
+_X0_SCALE = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
+#: Phases of a flight (label, start, end; s after the first sample).
+PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state", 1.0, np.inf))
+_FAIL = 1e3
+#: Input-kind effects (an updraft) and their neutral values, from the registry.
+_INPUT_NEUTRAL = {e.symbol: e.neutral for e in EFFECTS.values() if e.kind == "input"}
+
+
+def noise_estimate(y: np.ndarray) -> float:
+    """Robust white-noise RMS of a sampled channel from its second differences.
+
+    ``1.4826 MAD(y[k+1] - 2 y[k] + y[k-1]) / sqrt(6)``: smooth signal
+    content cancels in the second difference, white noise of RMS s gives a
+    difference of RMS s sqrt(6).
+
+    Parameters
+    ----------
+    y : array_like
+        Samples of one channel (uniformly spaced).
+
+    Returns
+    -------
+    float
+        Noise RMS, in the unit of ``y``.
+    """
+    d2 = np.diff(np.asarray(y, dtype=float), 2)
+    mad = np.median(np.abs(d2 - np.median(d2)))
+    return float(1.4826 * mad / math.sqrt(6.0))
+
+
+@dataclass
+class _FlightData:
+    flight: object
+    t: np.ndarray
+    channels: dict           # name -> measured values
+    sigma: dict              # name -> noise RMS estimate
+    scale: dict              # name -> channel scale (RMS) for the normalised gap
+    x0: np.ndarray           # initial state (measured or default)
+    nuisance: tuple          # indices of the fitted initial states
+    psi: float
+    with_position: bool
+
+
+def _prepare(fl):
+    from samara_ctrl.flightdata import CHANNELS
+    chans = {c: np.asarray(v, dtype=float) for c, v in fl.channels.items() if c in CHANNELS}
+    wp = any(c in chans for c in ("phi", "z"))
+    x0 = np.zeros(6 if wp else 4)
+    x0[:4] = fl.x0
+    if wp:
+        x0[4] = chans["phi"][0] if "phi" in chans else 0.0
+        x0[5] = chans["z"][0] if "z" in chans else 0.0
+    sigma = {c: max(noise_estimate(y), 1e-6 * (np.std(y) + 1e-12)) for c, y in chans.items()}
+    # channel scale for the normalised gap: its RMS (the generator's noise scale)
+    scale = {c: float(np.sqrt(np.mean(y ** 2))) or 1.0 for c, y in chans.items()}
+    if "cd0" in fl.inputs and np.ptp(fl.inputs["cd0"]) > 0:
+        raise DiscoveryError(f"{fl.source}: a time-varying 'cd0' input is not supported by "
+                             f"the discrepancy workflow (C_D0 is the tunable it calibrates); "
+                             f"drop the column")
+    if "psi" in fl.inputs and np.ptp(fl.inputs["psi"]) > 1e-12:
+        raise DiscoveryError(f"{fl.source}: a time-varying 'psi' input is not supported by "
+                             f"the discrepancy workflow yet; give flights at constant psi")
+    psi = float(fl.inputs["psi"][0]) if "psi" in fl.inputs else 0.0
+    # every initial state is estimated per flight (an offset from the measured value, or
+    # from the stated default where the channel is not measured): a noisy first sample
+    # would otherwise bias the whole transient
+    return _FlightData(fl, np.asarray(fl.t, dtype=float), chans, sigma, scale, x0,
+                       tuple(range(4)), psi, wp)
+
+
+class TransientProblem(Problem):
+    """Flights of one specimen (see the module docstring).
+
+    Parameters
+    ----------
+    base : SamaraParams
+        The nominal specimen (its ``f`` and ``cd0`` are the start values).
+    flights : list of Flight
+        Transient flights (checked with
+        :func:`samara_ctrl.flightdata.check_flights` before they are used).
+    n_nodes : int, optional
+        Quadrature nodes of the model.
+    """
+
+    kind = "transient"
+
+    def __init__(self, base, flights, n_nodes: int = DEFAULT_NODES):
+        from samara_ctrl.flightdata import check_flights
+        self.base, self.n_nodes = base, n_nodes
+        check_flights(flights, base)
+        self.data = [_prepare(fl) for fl in flights]
+        self.every = [np.ones(len(fd.t), bool) for fd in self.data]
+        if len(self.data) >= 2:
+            # leave one flight out, every flight in turn (a near-steady flight alone can
+            # hide a transient effect such as added mass)
+            self.splitter = LeaveOneFlightOut(len(self.data))
+            self.train = self.every
+            self.test = self.every
+        else:
+            self.splitter = TimeSplit(self.data[0].t)
+            ((self.train, self.test),) = [([a], [b]) for a, b in self.splitter.split()]
+        self.holdout = self.splitter.description
+        self.predictions = {}
+
+    # ------------------------------------------------------------------
+    def folds(self) -> list:
+        """Held-out splits (see :class:`Problem`).
+
+        Returns
+        -------
+        list
+            ``(training flight indices, held-out index)`` per flight, or one
+            ``(training mask, held-out mask)`` for a single flight.
+        """
+        return self.splitter.split()
+
+    def _simulate(self, fd, fit_names, values, nuis_values, sens=True):
+        """States and sensitivities at the flight's samples, or ``(None, None)``."""
+        u = {"psi": fd.psi, "cd0": self.base.cd0_input(None), **_INPUT_NEUTRAL}
+        u.update({k: v for k, v in values.items() if k in INPUTS})
+        up = np.concatenate([[u[nm] for nm in INPUTS],
+                             self.base.replace(**{k: v for k, v in values.items()
+                                                  if k in PARAM_NAMES}).vector()])
+        x0 = fd.x0.copy()
+        for i, v in zip(fd.nuisance, nuis_values):
+            x0[i] += v
+        names, nuis = (tuple(fit_names), fd.nuisance) if sens else ((), ())
+        F = sensitivity_integrator(tuple(fd.t), names, nuis, n_nodes=self.n_nodes,
+                                   with_position=fd.with_position)
+        try:
+            out = F(x0, up)
+        except RuntimeError:
+            return None, None
+        X = np.asarray(out[0])
+        if not sens:
+            return X, None
+        ncol = len(names) + len(nuis)
+        return X, np.asarray(out[1]).reshape(ncol, x0.size, -1).transpose(1, 0, 2)
+
+    def fit(self, name, train=None, init=None) -> FitResult:
+        """Least squares of candidate ``name`` over the flights ``train``.
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+        train : list of int, optional
+            Training flights (default all, with the training masks).
+        init : tuple, optional
+            ``(values, nuisance)`` warm start (a fold from the all-data fit).
+
+        Returns
+        -------
+        FitResult
+        """
+        from samara_ctrl.flightdata import CHANNELS
+        if train is None:
+            data, masks = self.data, self.train
+        else:
+            data, masks = [self.data[j] for j in train], [self.every[j] for j in train]
+        names = fitted_symbols(name)                 # fitted entries of [u; p]
+        ng = len(names)
+        nuis_sizes = [len(fd.nuisance) for fd in data]
+        tun = [tunable(n) for n in names]
+        start = [self.base.f, self.base.cd0] + ([tun[-1].neutral] if ng > 2 else [])
+        g_scale = np.array([t.optimiser_scale(self.base) for t in tun])
+        bounds = [search_bounds(t, self.base) for t in tun]
+        z0 = [np.asarray(start) / g_scale]
+        lb = [np.array([b[0] for b in bounds]) / g_scale]
+        ub = [np.array([b[1] for b in bounds]) / g_scale]
+        for fd in data:
+            for i in fd.nuisance:
+                z0.append([0.0])
+                lb.append([-np.inf])
+                ub.append([np.inf])
+        z0, lb, ub = np.concatenate(z0), np.concatenate(lb), np.concatenate(ub)
+        if init is not None:
+            vals0, nus0 = init
+            z0[:ng] = np.array([vals0[n] for n in names]) / g_scale
+            off = ng
+            for fd, nv in zip(data, nus0):
+                for j, i in enumerate(fd.nuisance):
+                    z0[off + j] = nv[j] / _X0_SCALE[i]
+                off += len(fd.nuisance)
+        z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
+        # a warm-started fold needs its cost to ~1e-6 (held-out chi2 to a fraction of one
+        # unit); the all-data fit gives the estimates and BIC and is solved tighter
+        tol = 1e-6 if init is not None else 1e-9
+        cache = {}
+
+        def unpack(z):
+            vals = dict(zip(names, z[:ng] * g_scale))
+            nu, off = [], ng
+            for fd, m in zip(data, nuis_sizes):
+                nu.append([z[off + j] * _X0_SCALE[fd.nuisance[j]] for j in range(m)])
+                off += m
+            return vals, nu
+
+        def residual_only(z):
+            key = z.tobytes()
+            if key in cache:
+                return cache[key][0]
+            vals, nu = unpack(z)
+            rs = []
+            for fd, nv, mask in zip(data, nu, masks):
+                X, _ = self._simulate(fd, names, vals, nv, sens=False)
+                for c, y in fd.channels.items():
+                    rs.append(np.full(int(mask.sum()), _FAIL) if X is None else
+                              (X[CHANNELS.index(c)] - y)[mask] / fd.sigma[c])
+            return np.concatenate(rs)
+
+        def evaluate(z):
+            key = z.tobytes()
+            if key in cache:
+                return cache[key]
+            vals, nu = unpack(z)
+            rs, js = [], []
+            off = ng
+            for fd, m, nv, mask in zip(data, nuis_sizes, nu, masks):
+                X, S = self._simulate(fd, names, vals, nv)
+                if X is None:
+                    n = sum(int(mask.sum()) for _ in fd.channels)
+                    rs.append(np.full(n, _FAIL))
+                    js.append(np.zeros((n, z.size)))
+                    off += m
+                    continue
+                for c, y in fd.channels.items():
+                    i = CHANNELS.index(c)
+                    r = (X[i] - y)[mask] / fd.sigma[c]
+                    J = np.zeros((r.size, z.size))
+                    J[:, :ng] = (S[i, :ng, :].T[mask] * g_scale) / fd.sigma[c]
+                    for j in range(m):
+                        J[:, off + j] = (S[i, ng + j, :][mask] * _X0_SCALE[fd.nuisance[j]]
+                                         / fd.sigma[c])
+                    rs.append(r)
+                    js.append(J)
+                off += m
+            out = (np.concatenate(rs), np.vstack(js))
+            cache.clear()
+            cache[key] = out
+            return out
+
+        # residual-only trial points integrate the plain ODE; the sensitivity ODE runs
+        # only where the optimiser asks for a Jacobian
+        sol = least_squares(residual_only, z0, jac=lambda z: evaluate(z)[1],
+                            bounds=(lb, ub), method="trf", x_scale="jac", max_nfev=60,
+                            xtol=tol, ftol=tol)
+        r, J = evaluate(sol.x)
+        chi2 = float(r @ r)
+        n, k = r.size, sol.x.size
+        vals, nu = unpack(sol.x)
+        # covariance of the global parameters (scaled by chi2/dof when > 1)
+        try:
+            cov = np.linalg.pinv(J.T @ J) * max(1.0, chi2 / max(n - k, 1))
+        except np.linalg.LinAlgError:
+            cov = np.full((k, k), np.nan)
+        sd = np.sqrt(np.maximum(np.diag(cov)[:ng], 0)) * g_scale
+        corr = {}
+        for a in range(ng):
+            for b in range(a + 1, ng):
+                den = math.sqrt(max(cov[a, a] * cov[b, b], 1e-300))
+                corr[f"{names[a]}~{names[b]}"] = float(cov[a, b] / den)
+        hits = bound_hits(names, [vals[nm] for nm in names], bounds)
+        return FitResult(name, {kk: float(v) for kk, v in vals.items()},
+                         {nm: float(s) for nm, s in zip(names, sd)}, corr, chi2, n, k,
+                         bic(chi2, k, n), bool(sol.success), sol.message, nu, hits)
+
+    def residuals(self, fit, test=None) -> list:
+        """Per-flight, per-channel residual arrays (model - data) of a fitted model.
+
+        Parameters
+        ----------
+        fit : FitResult
+            Its ``nuisance`` gives the initial-state offsets of these flights.
+        test : list of int, optional
+            Flights (default all).
+
+        Returns
+        -------
+        list of dict
+
+        Raises
+        ------
+        SolverError
+            If CVODES cannot simulate a flight with the fitted values.
+        """
+        from samara_ctrl.errors import SolverError
+        from samara_ctrl.flightdata import CHANNELS
+        data = self.data if test is None else [self.data[j] for j in test]
+        names = fitted_symbols(fit.name)
+        out = []
+        for fd, nv in zip(data, fit.nuisance):
+            X, _ = self._simulate(fd, names, fit.parameters, nv, sens=False)
+            if X is None:
+                raise SolverError(
+                    f"{fd.flight.source}: the {fit.name!r} model fitted with "
+                    f"{fit.parameters} cannot be simulated over this flight (CVODES failed); "
+                    f"check the flight's units and initial state")
+            out.append({c: (X[CHANNELS.index(c)] - y) for c, y in fd.channels.items()})
+        return out
+
+    def _refit_nuisance(self, fit, k):
+        """Fit only flight ``k``'s initial states, globals fixed (Gauss-Newton with the
+        exact sensitivities of the states to the initial state)."""
+        from samara_ctrl.flightdata import CHANNELS
+        fd = self.data[k]
+        sc = np.array([_X0_SCALE[i] for i in fd.nuisance])
+        n_res = sum(len(y) for y in fd.channels.values())
+        cache = {}
+
+        def ev(z):
+            key = z.tobytes()
+            if key not in cache:
+                cache.clear()
+                X, S = self._simulate(fd, (), fit.parameters, list(z * sc))
+                if X is None:
+                    cache[key] = (np.full(n_res, _FAIL), np.zeros((n_res, z.size)))
+                else:
+                    rs, js = [], []
+                    for c, y in fd.channels.items():
+                        i = CHANNELS.index(c)
+                        rs.append((X[i] - y) / fd.sigma[c])
+                        js.append(S[i].T * sc / fd.sigma[c])
+                    cache[key] = (np.concatenate(rs), np.vstack(js))
+            return cache[key]
+
+        sol = least_squares(lambda z: ev(z)[0], np.zeros(len(fd.nuisance)),
+                            jac=lambda z: ev(z)[1], method="lm", max_nfev=50)
+        return list(sol.x * sc)
+
+    def gap(self, residuals, test=None) -> dict:
+        """Normalised RMS gap per channel (and over all channels) on the held-out samples.
+
+        Parameters
+        ----------
+        residuals : list of dict
+            Per flight (all flights), per channel.
+        test : list of ndarray, optional
+            Sample masks (default the held-out masks).
+
+        Returns
+        -------
+        dict
+        """
+        masks = self.test if test is None else test
+        acc = {}
+        for res, fd, mask in zip(residuals, self.data, masks):
+            for c, r in res.items():
+                acc.setdefault(c, []).append(r[mask] / fd.scale[c])
+        gap = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in acc.items()}
+        gap["all"] = float(np.sqrt(np.mean(np.concatenate([np.concatenate(v)
+                                                           for v in acc.values()]) ** 2)))
+        return gap
+
+    def _has_truth(self):
+        return all(getattr(fd.flight, "truth", None) for fd in self.data)
+
+    def score(self, name, fit) -> dict:
+        """Held-out score of ``name`` (see :class:`Problem`); keeps the predictions.
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+        fit : FitResult
+            Its fit on the estimation data.
+
+        Returns
+        -------
+        dict
+        """
+        if isinstance(self.splitter, TimeSplit):
+            res = self.residuals(fit)
+        else:
+            res = [None] * len(self.data)
+            for tr_idx, k in self.folds():
+                ft = self.fit(name, tr_idx, init=(fit.parameters, [fit.nuisance[j]
+                                                                    for j in tr_idx]))
+                held = FitResult(name, ft.parameters, {}, {}, 0, 0, 0, 0, True, "",
+                                 [self._refit_nuisance(ft, k)])
+                res[k] = self.residuals(held, [k])[0]
+        self.predictions[name] = res
+        chi2_ho = float(sum(np.sum((r[m] / fd.sigma[c]) ** 2) for rr, fd, m in
+                            zip(res, self.data, self.test) for c, r in rr.items()))
+        out = {"bic": fit.bic, "holdout_chi2": chi2_ho, "gap": self.gap(res),
+               "parameters": fit.parameters}
+        if self._has_truth():
+            # model - clean signal = (model - data) + (data - truth)
+            tres = [{c: r + (fd.channels[c] - np.asarray(fd.flight.truth[c]))
+                     for c, r in rr.items()} for rr, fd in zip(res, self.data)]
+            out["truth_gap"] = self.gap(tres)
+        return out
+
+    def noise_floor(self, final=None) -> dict:
+        """The noise estimate of each channel, in the unit of :meth:`gap`.
+
+        Parameters
+        ----------
+        final : FitResult, optional
+            Unused (transient noise is estimated from the samples).
+
+        Returns
+        -------
+        dict
+        """
+        return self.gap([{c: np.full(len(fd.t), fd.sigma[c]) for c in fd.channels}
+                         for fd in self.data])
+
+    def localise(self, fit) -> dict:
+        """Baseline residual / noise RMS by channel, phase and equation (training samples).
+
+        Parameters
+        ----------
+        fit : FitResult
+            The recalibrated baseline.
+
+        Returns
+        -------
+        dict
+        """
+        masks = self.train
+        res = self.residuals(fit)
+        self.localisation_residuals = res
+        chan = {}
+        for rr, fd, m in zip(res, self.data, masks):
+            for c, r in rr.items():
+                chan.setdefault(c, []).append(r[m] / fd.sigma[c])
+        channels = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in chan.items()}
+        phases = {}
+        for label, a, b in PHASES:
+            vals = []
+            for rr, fd, m in zip(res, self.data, masks):
+                tt = fd.t - fd.t[0]
+                sel = m & (tt >= a) & (tt < b)
+                for c, r in rr.items():
+                    vals.append(r[sel] / fd.sigma[c])
+            v = np.concatenate(vals) if vals else np.array([])
+            phases[label] = float(np.sqrt(np.mean(v ** 2))) if v.size else None
+        equations, worst = equation_summary(channels)
+        return {"unit": "RMS of the baseline residual / noise RMS (1 = at the noise floor)",
+                "channels": channels, "phases": phases, "equations": equations,
+                "worst_channel": max(channels, key=channels.get),
+                "worst_phase": max((p for p in phases if phases[p] is not None),
+                                   key=lambda p: phases[p]),
+                "worst_equation": worst}
+
+    def truth_gap(self, scores, effect):
+        """``{"before", "after"}`` gaps against the clean signal, or None.
+
+        Parameters
+        ----------
+        scores : dict
+            Scores by candidate.
+        effect : str
+            The selected candidate.
+
+        Returns
+        -------
+        dict or None
+        """
+        if not self._has_truth():
+            return None
+        return {"before": scores["none"].get("truth_gap"), "after": scores[effect].get("truth_gap")}
+
+    def augmented(self, final):
+        """The specimen with the selected fit's ``f``, ``cd0`` and effect parameter.
+
+        Parameters
+        ----------
+        final : FitResult
+            The selected fit.
+
+        Returns
+        -------
+        SamaraParams
+        """
+        p = {k: v for k, v in final.parameters.items() if k in PARAM_NAMES}
+        return self.base.replace(**p, cd0=final.parameters["cd0"])
