@@ -67,11 +67,6 @@ from samara_ctrl.plant.effects import CALIBRATION
 
 from .equilibria import STEADY_CHANNELS, SteadyRows
 
-
-def _flight(**kw):
-    from samara_ctrl.flightdata import Flight
-    return Flight(**kw)
-
 __all__ = ["FIT_NAMES", "CHANNELS", "PSI_BOUND", "SteadyFit", "fit_steady", "fit_catalogue",
            "relative_residuals", "steady_objective", "experimental_steady", "experimental_rows",
            "paper_steady", "paper_objective"]
@@ -216,12 +211,13 @@ class SteadyFit:
     message : str
         The optimiser's message.
     n_evaluations : int
-        Model (trim) evaluations, including those of the finite-difference
-        Jacobian.
+        Model (trim) evaluations: the optimiser's (each with its exact
+        Jacobian), the start check and the final verified trim.
     jacobian : ndarray, shape (3, n_fit)
-        d r_k / d z_j at the fit in the optimiser's scaled variables
-        ``z = value / scale`` (scale: the start value for ``f`` and
-        ``C_D0``, i.e. a relative change; 1 deg for ``psi``).
+        d r_k / d z_j at the fit (exact, implicit-function theorem) in the
+        optimiser's scaled variables ``z = value / scale`` (the registry's
+        optimiser scale: the specimen's ``f`` and ``C_D0``, i.e. a relative
+        change; 0.02 rad for ``psi``).
     scales : dict
         The scale of each fitted variable.
     active_bounds : tuple of str
@@ -483,6 +479,12 @@ def fit_steady(params: SamaraParams, theta_exp: float, phi_dot_exp: float, v0_ex
         scales={k: float(scale[k]) for k in fit},
         active_bounds=tuple(nm for nm, _ in sol["at_bound"]),
     )
+
+
+def _flight(**kw):
+    """A steady :class:`~samara_ctrl.flightdata.Flight` row (imported lazily)."""
+    from samara_ctrl.flightdata import Flight
+    return Flight(**kw)
 
 
 def _default_nodes():
