@@ -140,15 +140,15 @@ DEFAULT_QPSOL = "hpipm"
 DEFAULT_MPC_SCALES = dict(DEFAULT_SCALES, dpsi_cmd=math.radians(10.0), dcd0_cmd=0.5)
 #: Overrides for the two-input loop: a tighter pitch scale, so that in a gust the
 #: flap holds theta while the drag input takes the heave (measured on the 1-cos
-#: gust scenario: peak dtheta 6.4 -> 4.2 deg, open loop 5.7 deg).
-#:
-#: and a looser descent-speed scale (10x the LQR's, with its integrator's): under
-#: a sustained vertical wind the ground-relative v0 of the reference is not
+#: gust scenario: peak dtheta 6.4 -> 4.2 deg, open loop 5.7 deg), and a looser
+#: descent-speed scale (10x the LQR's, with its integrator's): under a sustained vertical wind the ground-relative v0 of the reference is not
 #: reachable (the wind shifts the descent speed one for one), and a v0 weight as
 #: tight as the LQR's makes the rate-limited plan spend the flap on v0 and let
 #: theta go (``benchmarks/bench_mpc_wind.py``, +3 m/s step with the wind
 #: estimate: peak dtheta 42 deg with the tight scale, 27.6 deg with this one,
-#: the LQR 27.6 deg).
+#: the LQR 27.6 deg).  With both and the wind estimate, the 1-cos gust scenario:
+#: peak dtheta 2.55 deg, peak dv0 0.207 m/s (LQR 4.83 deg, 0.200 m/s; open loop
+#: 5.73 deg, 0.467 m/s).
 MIMO_SCALES = {"theta": math.radians(0.25), "v0": 0.05, "int_v0": 0.015}
 
 _THETA_MAX = math.radians(80.0)
