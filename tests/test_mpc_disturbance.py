@@ -44,6 +44,37 @@ def _violations(cplant, ctrl, res, tr):
     return int(np.sum(box)), int(np.sum(rate))
 
 
+class LimitedCommands:
+    """A controller whose commands are clipped to the actuators' box and rate limits.
+
+    The comparison the acceptance line asks for is at equal applied-input
+    limits: the raw LQR's first command after a wind step breaks the rate limit
+    (the one violation the MPC is forbidden), so the LQR is also run with its
+    commands limited as a flight computer would apply them.
+    """
+
+    def __init__(self, ctrl, cplant, tr, dt):
+        self.ctrl, self.name = ctrl, ctrl.name + " (limited)"
+        self.lo = np.array([cplant.servo.lower, cplant.drag.lower])
+        self.hi = np.array([cplant.servo.upper, cplant.drag.upper])
+        self.mm = np.array([cplant.servo.rate_limit, cplant.drag.rate_limit]) * dt
+        self.u0 = np.array([tr.psi, tr.cd0])
+        self.reset()
+
+    def reset(self):
+        self.ctrl.reset()
+        self.prev = self.u0.copy()
+
+    def __call__(self, t, x, ref):
+        u = np.asarray(self.ctrl(t, x, ref), dtype=float)
+        u = np.clip(np.clip(u, self.prev - self.mm, self.prev + self.mm), self.lo, self.hi)
+        self.prev = u
+        return u
+
+    def __getattr__(self, name):
+        return getattr(self.ctrl, name)
+
+
 def _dtheta(res, tr):
     return float(np.degrees(np.max(np.abs(res.response.states[0] - tr.theta))))
 
@@ -130,6 +161,12 @@ def test_mimo_wind_step_acceptance(cplant, tr, amp):
     mpc = MPCController(cplant, "mimo", trim=tr)              # the defaults
     r_lqr = simulate_closed_loop(cplant, lqr, T_END, dt=DT, trim=tr, gust=gust)
     r_mpc = simulate_closed_loop(cplant, mpc, T_END, dt=DT, trim=tr, gust=gust)
+    limited = LimitedCommands(design_lqr(cplant, "mimo", dt=DT, trim=tr), cplant, tr, DT)
+    r_lim = simulate_closed_loop(cplant, limited, T_END, dt=DT, trim=tr, gust=gust)
+    assert _violations(cplant, mpc, r_lim, tr) == (0, 0)
+    # at equal applied-input limits the MPC is no worse than the LQR
+    assert _dtheta(r_mpc, tr) <= _dtheta(r_lim, tr) + 0.05, (_dtheta(r_mpc, tr),
+                                                             _dtheta(r_lim, tr))
     assert _violations(cplant, mpc, r_mpc, tr) == (0, 0)
     st = mpc.stats()
     kinds = ("solver_failures", "nan_steps", "infeasible_moves", "exceptions", "injected")
