@@ -171,7 +171,7 @@ def cmd_report(args):
 
 
 def cmd_closed_loop(args):
-    from samara_ctrl.scenarios import run_scenario
+    from samara_ctrl.closed_loop import run_scenario
     outs = check_outputs({"--json": args.json, "--csv": args.csv, "--plot": args.plot},
                          [args.specimen], force=args.force)
     out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,

@@ -8,121 +8,33 @@ controller, so this module runs the loop itself:
   reference ``r(t_k)`` and returns the actuator commands;
 * the commands are held constant (ZOH) over ``[t_k, t_k + dt]``;
 * the plant (samara + actuators, :func:`samara_ctrl.controllers.controlled_plant`)
-  is integrated by CVODES over the interval with the wind ``w(t)``
-  interpolated linearly between the sample times.
+  is integrated by CVODES over the interval (the one integrator builder,
+  :func:`samara_ctrl.plant.simulation.zoh_integrator`) with the wind
+  ``w(t)`` interpolated linearly between the sample times.
 
 The result is a python-control :class:`~control.TimeResponseData` with named
 states and inputs, plus the controller's solve times and fallbacks.
-
-Vertical gusts are :func:`gust_step`, :func:`gust_one_minus_cos` and
-:func:`dryden_turbulence` (seeded).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import control as ct
 import numpy as np
 
-__all__ = ["Gust", "gust_step", "gust_one_minus_cos", "dryden_turbulence", "no_gust",
-           "simulate_closed_loop", "ClosedLoopResult", "interval_integrator"]
+from samara_ctrl._checks import real
+from samara_ctrl.errors import InputError, SolverError
+from samara_ctrl.plant.simulation import zoh_integrator
+
+from .gusts import no_gust
+
+__all__ = ["simulate_closed_loop", "ClosedLoopResult"]
 
 
 # ----------------------------------------------------------------------
-# gusts
-# ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class Gust:
-    """A vertical wind profile ``w(t)`` (m/s, positive up) with a description."""
-
-    fn: object
-    description: str
-
-    def __call__(self, t):
-        return self.fn(np.asarray(t, dtype=float))
-
-
-def no_gust() -> Gust:
-    """Still air."""
-    return Gust(lambda t: np.zeros_like(t), "no gust")
-
-
-def gust_step(t0: float, amplitude: float) -> Gust:
-    """A step of ``amplitude`` m/s at ``t0`` s."""
-    return Gust(lambda t: np.where(t >= t0, amplitude, 0.0),
-                f"step of {amplitude:g} m/s at t={t0:g} s")
-
-
-def gust_one_minus_cos(t0: float, duration: float, peak: float) -> Gust:
-    """A 1-cos gust: ``peak/2 (1 - cos(2 pi (t - t0)/duration))`` on ``[t0, t0 + duration]``."""
-    if not duration > 0:
-        raise ValueError(f"gust duration must be > 0 s, got {duration!r}")
-
-    def fn(t):
-        s = (t - t0) / duration
-        return np.where((s >= 0) & (s <= 1), 0.5 * peak * (1 - np.cos(2 * np.pi * s)), 0.0)
-
-    return Gust(fn, f"1-cos gust peaking at {peak:g} m/s over {duration:g} s from t={t0:g} s")
-
-
-def dryden_turbulence(sigma: float, length_scale: float = 5.0, airspeed: float = 1.0,
-                      t_end: float = 10.0, dt: float = 0.005, seed: int = 0) -> Gust:
-    """Seeded Dryden-like vertical turbulence.
-
-    White noise through the first-order Dryden shaping filter
-    ``H(s) = sigma sqrt(2 L / (pi V)) / (1 + (L/V) s)``, sampled at ``dt``
-    and interpolated linearly; the same seed gives the same gust.
-
-    Parameters
-    ----------
-    sigma : float
-        RMS vertical gust (m/s).
-    length_scale : float
-        Turbulence scale length L (m).
-    airspeed : float
-        Speed V (m/s) at which the samara crosses the turbulence.
-    """
-    rng = np.random.default_rng(seed)
-    n = int(math.ceil(t_end / dt)) + 2
-    a = math.exp(-airspeed * dt / length_scale)
-    noise = rng.standard_normal(n)
-    w = np.zeros(n)
-    gain = sigma * math.sqrt(1 - a * a)       # stationary RMS = sigma
-    for k in range(1, n):
-        w[k] = a * w[k - 1] + gain * noise[k]
-    tt = np.arange(n) * dt
-    return Gust(lambda t: np.interp(t, tt, w),
-                f"Dryden turbulence sigma={sigma:g} m/s, L={length_scale:g} m, seed={seed}")
-
-
-# ----------------------------------------------------------------------
-# the loop
-# ----------------------------------------------------------------------
-@functools.lru_cache(maxsize=16)
-def interval_integrator(f: ca.Function, dt: float, substeps: int, rtol: float = 1e-8,
-                        atol: float = 1e-10) -> ca.Function:
-    """CVODES over one sample interval with ZOH commands and linear wind.
-
-    ``F(x0, [u_cmd(2), w0, w1, p]) -> X`` at ``substeps`` equally spaced
-    times in ``(0, dt]``.
-    """
-    nx = f.size1_in(0)
-    npar = f.size1_in(2)
-    x = ca.SX.sym("x", nx)
-    q = ca.SX.sym("q", 4 + npar)
-    t = ca.SX.sym("t")
-    w = q[2] + (q[3] - q[2]) * t / dt
-    ode = f(x, ca.vertcat(q[0], q[1], w), q[4:])
-    grid = [dt * (k + 1) / substeps for k in range(substeps)]
-    return ca.integrator("samara_zoh", "cvodes", {"x": x, "p": q, "t": t, "ode": ode}, 0.0, grid,
-                         {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
-
-
 @dataclass(frozen=True)
 class ClosedLoopResult:
     """A sampled-data closed-loop run.
@@ -202,19 +114,17 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
     """
     from samara_ctrl.plant import trim as do_trim
 
-    if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-    if not (isinstance(t_end, (int, float)) and t_end > 0 and math.isfinite(t_end)):
-        raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
+    dt = real("dt", dt, gt=0, unit="s", what="closed loop")
+    t_end = real("t_end", t_end, gt=0, unit="s", what="closed loop")
     tr = trim if trim is not None else do_trim(cplant.params)
     xe, ue = cplant.equilibrium(tr)
     x = xe.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
     if x.shape != (6,):
-        raise ValueError(f"x0 must have 6 entries {cplant.states}, got {x.shape}")
+        raise InputError(f"x0 must have 6 entries {cplant.states}, got {x.shape}")
     gust = gust or no_gust()
     reference = reference or (lambda t: (tr.theta, tr.v0))
     n = int(round(t_end / dt))
-    F = interval_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
+    F = zoh_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
     p = cplant.p
     if hasattr(controller, "reset"):
         controller.reset()
@@ -228,12 +138,12 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         u = np.asarray(controller(t, x.copy(), ref), dtype=float).ravel()
         times.append(time.perf_counter() - t0)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise RuntimeError(f"controller {getattr(controller, 'name', controller)!r} returned "
+            raise SolverError(f"controller {getattr(controller, 'name', controller)!r} returned "
                                f"{u!r} at t={t:.3f} s; expected 2 finite commands (psi_cmd, cd0_cmd)")
         w0, w1 = float(gust(t)), float(gust(t + dt))
         X = np.asarray(F(x0=x, p=np.concatenate([u, [w0, w1], p]))["xf"])
         if not np.all(np.isfinite(X)):
-            raise RuntimeError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
+            raise SolverError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
         sub = t + dt * (np.arange(substeps) + 1) / substeps
         t_fine.extend(sub)
         x_fine.extend(X.T)
@@ -243,7 +153,7 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         us.append(u)
         rs.append(ref)
         if abs(x[0]) >= math.pi / 2:
-            raise RuntimeError(f"closed loop reached |theta| >= 90 deg at t={t + dt:.3f} s")
+            raise SolverError(f"closed loop reached |theta| >= 90 deg at t={t + dt:.3f} s")
     wall = time.perf_counter() - t_wall
     t_fine = np.asarray(t_fine)
     xs = np.asarray(x_fine).T

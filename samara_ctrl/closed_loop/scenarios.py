@@ -27,7 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from samara_ctrl.closed_loop import gust_one_minus_cos, no_gust, simulate_closed_loop
+from samara_ctrl._checks import real
+from samara_ctrl.errors import InputError, SamaraError
+
+from .gusts import gust_one_minus_cos, no_gust
+from .loop import simulate_closed_loop
 
 __all__ = ["SCENARIOS", "DEFAULT_LOOP", "SCENARIO_CHANNEL", "LOOP_CHANNELS", "ScenarioLoopError",
            "OpenLoop", "make_controller", "run_scenario", "scenario_reference",
@@ -48,7 +52,7 @@ LOOP_CHANNELS = {"pitch": (("theta",), "psi"), "heave": (("v0",), "cd0"),
                  "heave-psi": (("v0",), "psi"), "mimo": (("theta", "v0"), "psi and cd0")}
 
 
-class ScenarioLoopError(ValueError):
+class ScenarioLoopError(SamaraError, ValueError):
     """A loop that does not act on the channel a scenario judges."""
 
 
@@ -61,7 +65,7 @@ def check_scenario_loop(scenario: str, loop: str) -> None:
         Naming the scenario, its channel, the loop and what the loop tracks.
     """
     if loop not in LOOP_CHANNELS:
-        raise ValueError(f"unknown loop {loop!r}; use one of {tuple(LOOP_CHANNELS)}")
+        raise InputError(f"unknown loop {loop!r}; use one of {tuple(LOOP_CHANNELS)}")
     judged = SCENARIO_CHANNEL[scenario]
     tracked, through = LOOP_CHANNELS[loop]
     if not set(judged) & set(tracked):
@@ -106,7 +110,7 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
         from samara_ctrl.controllers.mpc import MPCController
         kw = {} if solver is None else {"solver": solver}
         return MPCController(cplant, loop, dt=dt, trim=trim, **kw)
-    raise ValueError(f"unknown controller {kind!r}; use 'open', 'lqr' or 'mpc'")
+    raise InputError(f"unknown controller {kind!r}; use 'open', 'lqr' or 'mpc'")
 
 
 def scenario_reference(scenario: str, cplant, trim, loop: str):
@@ -134,7 +138,7 @@ def scenario_reference(scenario: str, cplant, trim, loop: str):
         tr1 = reference_trim(cplant, sub, theta_ref=th0, v0_ref=v1)
         target = (tr1.theta if loop == "mimo" else th0, v1)
     else:
-        raise ValueError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}")
+        raise InputError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}")
     if loop == "mimo":
         reference_trim(cplant, "mimo", theta_ref=target[0], v0_ref=target[1])
 
@@ -197,9 +201,9 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     from samara_ctrl.plant import trim as do_trim
 
     if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}")
+        raise InputError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}")
     if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > T_CHECK):
-        raise ValueError(f"--t-end must be > {T_CHECK} s for the scenario criteria, got {t_end!r}")
+        raise InputError(f"--t-end must be > {T_CHECK} s for the scenario criteria, got {t_end!r}")
     cplant = controlled_plant(spec)
     tr = do_trim(cplant.params)
     loop = loop or DEFAULT_LOOP[scenario]
