@@ -14,12 +14,13 @@ import sys
 
 import numpy as np
 
-from samara_ctrl.output_files import OutputFileError, atomic_write, check_outputs, save_figure
+from samara_ctrl.errors import SamaraError
+from samara_ctrl.output_files import atomic_write, check_outputs, save_figure
 
 EXIT_ERROR = 1
 
 
-class CLIError(Exception):
+class CLIError(SamaraError):
     """A user-facing error: printed as one line, exit status 1."""
 
 
@@ -369,12 +370,9 @@ def main(argv=None) -> int:
     """Entry point of the ``samara-ctrl`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from samara_ctrl.plant import SimulationError, SpecimenError, TrimError
-    from samara_ctrl.report import ReportError
     try:
         args.func(args)
-    except (SpecimenError, TrimError, SimulationError, ReportError, CLIError, OutputFileError,
-            ValueError, TypeError, RuntimeError) as exc:
+    except SamaraError as exc:           # every error the toolbox raises on purpose
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except BrokenPipeError:            # e.g. piped into `head`: nothing left to report to

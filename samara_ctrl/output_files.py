@@ -26,6 +26,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from samara_ctrl.errors import SamaraError
+
 __all__ = ["OutputFileError", "check_outputs", "atomic_write", "atomic_write_text",
            "save_figure", "Manifest", "MANIFEST_NAME"]
 
@@ -33,7 +35,7 @@ __all__ = ["OutputFileError", "check_outputs", "atomic_write", "atomic_write_tex
 MANIFEST_NAME = ".samara-ctrl-manifest.json"
 
 
-class OutputFileError(ValueError):
+class OutputFileError(SamaraError, ValueError):
     """An output path is unsafe to write (the message says why and what to do)."""
 
 
