@@ -118,7 +118,7 @@ def cmd_simulate(args):
     resp = simulate(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
     try:
         tr = trim(p, psi=psi, cd0=args.cd0)
-    except Exception as exc:  # a transient without an equilibrium is still a transient
+    except SamaraError as exc:  # a transient without an equilibrium is still a transient
         tr = None
         print(f"note: no trim to compare with ({exc})", file=sys.stderr)
     x = resp.states

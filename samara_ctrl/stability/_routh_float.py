@@ -6,7 +6,7 @@ polynomial's coefficients, which set the scale of the zero tests, and (b) a
 bound on its accumulated rounding error.  A zero test is decided in floating
 point only when the error bound makes the answer certain; otherwise, and
 whenever a zero pivot needs an eps substitution or the entries leave the
-range where the bounds hold, :class:`NeedExact` is raised and the caller
+range where the bounds hold, :class:`_NeedExact` is raised and the caller
 recomputes the array in exact arithmetic
 (:mod:`samara_ctrl.stability._routh_exact`).
 """
@@ -25,7 +25,7 @@ NDIR = 3                  # number of perturbation directions
 ZD = np.zeros(NDIR)       # zero derivative
 
 
-class NeedExact(Exception):
+class _NeedExact(Exception):
     """The floating-point array cannot decide (the message says why)."""
 
 
@@ -115,7 +115,7 @@ def _sub(x: _F, y: _F, tol: float, state: dict) -> _F:
             state["approx"] = True
         return _ZERO                # certainly negligible
     if abs(r) - er <= size:
-        raise NeedExact("an entry is too close to the zero threshold for floating point to "
+        raise _NeedExact("an entry is too close to the zero threshold for floating point to "
                         "tell whether it vanishes")
     return _ZERO if r == 0 else _F(r, dr, er)
 
@@ -125,7 +125,7 @@ def _div(x: _F, y: _F) -> _F:
         return _ZERO
     q = x.v / y.v
     if q == 0:
-        raise NeedExact("an entry underflows")
+        raise _NeedExact("an entry underflows")
     fy = float(y.v) + 0.0
     dq = (x.d - (q + 0.0) * y.d) / fy
     return _F(q, dq, (x.e + abs(q) * y.e) / abs(y.v) + _U * abs(q))
@@ -160,7 +160,7 @@ def build(a: list, dirs: list, tol: float, eps_val: float, E: int = 0) -> dict:
 
     Raises
     ------
-    NeedExact
+    _NeedExact
         If a zero pivot needs an eps substitution, a zero test cannot be
         decided, or an entry leaves ``1e-150 .. 1e150``.
     """
@@ -195,7 +195,7 @@ def build(a: list, dirs: list, tol: float, eps_val: float, E: int = 0) -> dict:
             pivot_zero[i] = True
             special.append(("zero_row", power, True, _aux_coeffs(above, m), m))
         elif rows[i][0].is_zero:
-            raise NeedExact(f"row s^{power} has a zero first-column entry (the rest of the "
+            raise _NeedExact(f"row s^{power} has a zero first-column entry (the rest of the "
                             "row non-zero): its eps substitution needs the limit eps -> 0+, "
                             "which only the exact arithmetic takes")
 
@@ -209,8 +209,8 @@ def build(a: list, dirs: list, tol: float, eps_val: float, E: int = 0) -> dict:
                 aj = up[j + 1] if j + 1 < len(up) else _ZERO
                 bj = mid[j + 1] if j + 1 < len(mid) else _ZERO
                 new.append(_div(_sub(_mul(b0, aj), _mul(a0, bj), tol, state), b0))
-        except NeedExact as exc:
-            raise NeedExact(f"row s^{n - i}: {exc}") from None
+        except _NeedExact as exc:
+            raise _NeedExact(f"row s^{n - i}: {exc}") from None
         rows.append(new)
         flags.append("")
         pivot_zero.append(False)
@@ -219,7 +219,7 @@ def build(a: list, dirs: list, tol: float, eps_val: float, E: int = 0) -> dict:
         for e in r:
             for v in (e.v, size_of(e.d)) if not e.is_zero else ():
                 if v != 0 and not (1e-150 < abs(v) < 1e150):
-                    raise NeedExact("the entries span too wide a range (beyond 1e-150 .. "
+                    raise _NeedExact("the entries span too wide a range (beyond 1e-150 .. "
                                     "1e150) for the floating-point error bounds")
     return {"table": [[ldexp(e.value, E) for e in r] for r in rows],
             "signs": [r[0].sign for r in rows], "pivots": [r[0].value for r in rows],

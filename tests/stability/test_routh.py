@@ -425,7 +425,14 @@ def test_exact_and_default_agree_on_regular_polynomials(coeffs):
 @given(st.lists(st.tuples(st.floats(0.1, 5.0), st.floats(0.0, 5.0), st.booleans()),
                 min_size=1, max_size=4))
 def test_exact_and_float_agree_on_well_conditioned_polynomials(roots):
-    """Roots clearly off the imaginary axis: the float path decides alone, to 1e-9."""
+    """Roots clearly off the imaginary axis: the float path decides alone, to 1e-9.
+
+    Roots mirrored across the imaginary axis (``z`` and ``-conj(z)``, e.g.
+    ``-1 +- j`` with ``1 +- j``) make a zero pivot, which only the exact
+    arithmetic can resolve, so the real parts are kept apart.
+    """
+    mags = sorted(re for re, _, _ in roots)
+    assume(all(b - a > 0.05 for a, b in zip(mags, mags[1:])))
     zs = []
     for re, im, rhp in roots:
         z = complex(re if rhp else -re, im)
