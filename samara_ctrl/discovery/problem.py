@@ -176,6 +176,39 @@ class Problem(ABC):
         """
         return True
 
+    def not_identifiable(self, name: str) -> dict:
+        """The score entry of a candidate that :meth:`identifiable` rejects.
+
+        Parameters
+        ----------
+        name : str
+            Candidate.
+
+        Returns
+        -------
+        dict
+            ``identifiable`` False, the scores None and a ``note``.
+        """
+        return {"identifiable": False, "bic": None, "holdout_chi2": None, "gap": None,
+                "parameters": None, "note": f"{name} does not move the predictions"}
+
+    @abstractmethod
+    def truth_gap(self, scores: dict, effect: str):
+        """``{"before", "after"}`` held-out gaps against the clean signal, or None.
+
+        Parameters
+        ----------
+        scores : dict
+            Scores by candidate (from :meth:`score`).
+        effect : str
+            The selected candidate.
+
+        Returns
+        -------
+        dict or None
+            None unless the data carry their clean values (generated data).
+        """
+
     @abstractmethod
     def noise_floor(self, final) -> dict:
         """The noise level in the unit of :meth:`gap`.

@@ -95,7 +95,7 @@ def test_plot_flight_argument():
 
 def test_augmented_plant_runs_in_the_controllers():
     """The discovered plant (seed drag added) goes straight into the LQR heave loop."""
-    from samara_ctrl.scenarios import run_scenario
+    from samara_ctrl.closed_loop import run_scenario
     d = discover("seed_drag")
     out = run_scenario(d.params_, "heave-step", "lqr")
     assert out["metrics"]["criteria_hold"] and out["metrics"]["settled"]
