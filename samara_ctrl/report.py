@@ -72,6 +72,18 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
                  controller: str | None = None) -> dict:
     """Analyse ``spec`` and return the report content (JSON-ready dict plus figures).
 
+    Parameters
+    ----------
+    spec : str, Path or SamaraParams
+        The specimen (see :func:`samara_ctrl.plant.as_params`).
+    psi : float, optional
+        Feathering angle (rad) at which every section is computed.
+    cd0 : float, optional
+        C_D0 input at which every section is computed (default the
+        specimen's).
+    controller : {"lqr"}, optional
+        Add a controller section (LQR poles and loop margins).
+
     Returns
     -------
     dict
@@ -81,12 +93,12 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
     import matplotlib
 
     matplotlib.use("Agg")
-    from samara_ctrl.plant import SamaraParams, TrimError, specimen, trim
+    from samara_ctrl.plant import TrimError, as_params, trim
     from samara_ctrl.plots import plot_eigen_sweep, plot_psi_sweep, plot_transient
     from samara_ctrl.stability import analyse, eigen_sweep, psi_sweep
 
     t0 = time.perf_counter()
-    p = spec if isinstance(spec, SamaraParams) else specimen(spec)
+    p = as_params(spec)
     head = {"generator": MARKER, "specimen": p.name, "parameters": p.to_dict(),
             "inputs": {"psi": psi, "psi_deg": math.degrees(psi), "cd0": p.cd0_input(cd0)}}
     try:
@@ -359,6 +371,13 @@ def write_report(spec, out_dir, psi: float = 0.0, cd0: float | None = None,
         report file is replaced only if the manifest records it as written
         by a previous report and unchanged since; any other existing file
         makes this fail before anything is computed.
+    psi : float, optional
+        Feathering angle (rad) at which every section is computed.
+    cd0 : float, optional
+        C_D0 input at which every section is computed (default the
+        specimen's).
+    controller : {"lqr"}, optional
+        Add a controller section (LQR poles and loop margins).
     force : bool, optional
         Replace existing report files even when the manifest does not own
         them (the CLI's ``--force``).

@@ -20,7 +20,15 @@ __all__ = ["Gust", "gust_step", "gust_one_minus_cos", "dryden_turbulence", "no_g
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Gust:
-    """A vertical wind profile ``w(t)`` (m/s, positive up) with a description."""
+    """A vertical wind profile ``w(t)`` (m/s, positive up) with a description.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(t) -> w`` for an array of times (s).
+    description : str
+        One line, shown in plots and reports.
+    """
 
     fn: object
     description: str
@@ -35,13 +43,39 @@ def no_gust() -> Gust:
 
 
 def gust_step(t0: float, amplitude: float) -> Gust:
-    """A step of ``amplitude`` m/s at ``t0`` s."""
+    """A step of ``amplitude`` m/s at ``t0`` s.
+
+    Parameters
+    ----------
+    t0 : float
+        Time of the step (s).
+    amplitude : float
+        Wind after the step (m/s, positive up).
+
+    Returns
+    -------
+    Gust
+    """
     return Gust(lambda t: np.where(t >= t0, amplitude, 0.0),
                 f"step of {amplitude:g} m/s at t={t0:g} s")
 
 
 def gust_one_minus_cos(t0: float, duration: float, peak: float) -> Gust:
-    """A 1-cos gust: ``peak/2 (1 - cos(2 pi (t - t0)/duration))`` on ``[t0, t0 + duration]``."""
+    """A 1-cos gust: ``peak/2 (1 - cos(2 pi (t - t0)/duration))`` on ``[t0, t0 + duration]``.
+
+    Parameters
+    ----------
+    t0 : float
+        Start (s).
+    duration : float
+        Length (s), > 0.
+    peak : float
+        Peak wind (m/s, positive up).
+
+    Returns
+    -------
+    Gust
+    """
     real("duration", duration, gt=0, unit="s", what="gust")
 
     def fn(t):
@@ -67,6 +101,16 @@ def dryden_turbulence(sigma: float, length_scale: float = 5.0, airspeed: float =
         Turbulence scale length L (m).
     airspeed : float
         Speed V (m/s) at which the samara crosses the turbulence.
+    t_end : float
+        Length of the sampled record (s); later times hold the last value.
+    dt : float
+        Sampling interval of the filter (s).
+    seed : int
+        Seed of the white noise: the same seed gives the same gust.
+
+    Returns
+    -------
+    Gust
     """
     rng = np.random.default_rng(seed)
     n = int(math.ceil(t_end / dt)) + 2

@@ -57,6 +57,10 @@ class ClosedLoopResult:
         Samples where the controller reported a fallback.
     wall_time : float
         Whole run (s).
+    controller : str
+        The controller's name.
+    notes : list of str
+        What the run noticed (e.g. a controller that fell back).
     stats : dict
         The controller's ``stats()`` after the run (empty if it has none):
         for the MPC the fallbacks by kind, ``clipped``, ``saturated_refs``.
@@ -107,6 +111,8 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         ``reference(t) -> (theta_ref, v0_ref)``; default the trim.
     substeps : int
         Output points per sample interval.
+    rtol, atol : float
+        CVODES tolerances.
 
     Returns
     -------

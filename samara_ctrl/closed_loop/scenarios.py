@@ -23,11 +23,9 @@ independently here: holding one while moving the other needs C_D0 < 0.02).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from samara_ctrl._checks import real
 from samara_ctrl.errors import InputError, SamaraError
 
 from .gusts import gust_one_minus_cos, no_gust
@@ -59,6 +57,13 @@ class ScenarioLoopError(SamaraError, ValueError):
 def check_scenario_loop(scenario: str, loop: str) -> None:
     """Refuse a loop that tracks none of the outputs the scenario's criteria judge.
 
+    Parameters
+    ----------
+    scenario : str
+        One of :data:`SCENARIOS`.
+    loop : str
+        A loop name (``pitch``, ``heave``, ``heave-psi``, ``mimo``).
+
     Raises
     ------
     ScenarioLoopError
@@ -77,7 +82,15 @@ def check_scenario_loop(scenario: str, loop: str) -> None:
 
 
 class OpenLoop:
-    """Holds the trim inputs (no feedback)."""
+    """Holds the trim inputs (no feedback).
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        From :func:`samara_ctrl.controllers.controlled_plant`.
+    trim : TrimResult
+        The operating point whose inputs are held.
+    """
 
     name = "open"
     fallbacks = 0
@@ -86,7 +99,7 @@ class OpenLoop:
         _, self.u = cplant.equilibrium(trim)
 
     def reset(self):
-        pass
+        """Nothing to reset (the protocol of the closed loop's controllers)."""
 
     def __call__(self, t, x, ref):
         return self.u[:2].copy()
@@ -97,6 +110,27 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
 
     The feedback controllers refuse an actuator box that excludes the trim
     input (:class:`~samara_ctrl.controllers.mpc.ActuatorRangeError`).
+
+    Parameters
+    ----------
+    kind : {"open", "lqr", "mpc"}
+        The controller.
+    cplant : ControlledPlant
+        From :func:`samara_ctrl.controllers.controlled_plant`.
+    loop : str
+        The loop it closes.
+    trim : TrimResult
+        The operating point.
+    dt : float, optional
+        Sample time (s).
+    solver : str, optional
+        MPC solver (see :data:`samara_ctrl.controllers.mpc.SOLVERS`); only
+        for ``kind="mpc"``.
+
+    Returns
+    -------
+    callable
+        ``controller(t, x, ref) -> (psi_cmd, cd0_cmd)``.
     """
     if kind == "open":
         return OpenLoop(cplant, trim)
@@ -115,6 +149,22 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
 
 def scenario_reference(scenario: str, cplant, trim, loop: str):
     """Reference function ``t -> (theta_ref, v0_ref)`` and the final target.
+
+    Parameters
+    ----------
+    scenario : str
+        One of :data:`SCENARIOS`.
+    cplant : ControlledPlant
+        From :func:`samara_ctrl.controllers.controlled_plant`.
+    trim : TrimResult
+        The operating point the step starts from.
+    loop : str
+        The loop that tracks the reference.
+
+    Returns
+    -------
+    tuple
+        ``(reference, (theta_target, v0_target))``.
 
     Raises
     ------
@@ -180,6 +230,23 @@ def _peak_dev(res, trim):
 def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | None = None,
                  t_end: float = 4.0, dt: float = 0.02, solver=None) -> dict:
     """Run one scenario and evaluate its criteria.
+
+    Parameters
+    ----------
+    spec : str, Path or SamaraParams
+        The specimen (see :func:`samara_ctrl.plant.as_params`).
+    scenario : str
+        ``heave-step``, ``pitch-step`` or ``gust`` (see the module docstring).
+    controller : {"open", "lqr", "mpc"}, optional
+        The controller (default ``lqr``).
+    loop : str, optional
+        The loop to close (default :data:`DEFAULT_LOOP` of the scenario).
+    t_end : float, optional
+        Duration (s), > the criteria's check time (2 s).
+    dt : float, optional
+        Sample time (s).
+    solver : str, optional
+        MPC solver; only with ``controller="mpc"``.
 
     Raises
     ------
