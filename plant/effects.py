@@ -47,10 +47,12 @@ class Tunable:
     scale : float
         Optimiser scale (typical size of a change), multiplied likewise.
     per : str or None
-        Specimen attribute (``"mass"``, ``"f"``, ``"cd0"``) the numbers are
-        relative to, or None for absolute numbers.
+        Specimen attribute (``"mass"``, ``"f"``, ``"cd0"``) the bounds are
+        relative to, or None for absolute bounds.
     unit : str
         SI unit of the symbol.
+    scale_per : str or None, optional
+        Specimen attribute the scale is relative to; default ``per``.
     """
 
     symbol: str
@@ -59,18 +61,32 @@ class Tunable:
     scale: float
     per: str | None = None
     unit: str = "-"
+    scale_per: str | None = ""
 
-    def _ref(self, params) -> float:
-        return 1.0 if self.per is None else float(getattr(params, self.per))
+    @staticmethod
+    def _ref(params, attr) -> float:
+        return 1.0 if attr is None else float(getattr(params, attr))
 
     def bounds(self, params) -> tuple:
-        """``(lower, upper)`` for the specimen ``params`` (SI units)."""
-        r = self._ref(params)
+        """``(lower, upper)`` for the specimen ``params`` (SI units).
+
+        Parameters
+        ----------
+        params : SamaraParams
+            The specimen.
+        """
+        r = self._ref(params, self.per)
         return (self.lower * r, self.upper * r)
 
     def optimiser_scale(self, params) -> float:
-        """Typical size of a change for the specimen ``params`` (SI units)."""
-        return self.scale * self._ref(params)
+        """Typical size of a change for the specimen ``params`` (SI units).
+
+        Parameters
+        ----------
+        params : SamaraParams
+            The specimen.
+        """
+        return self.scale * self._ref(params, self.per if self.scale_per == "" else self.scale_per)
 
 
 @dataclass(frozen=True)
@@ -166,7 +182,8 @@ EFFECT_NAMES = tuple(EFFECTS)
 #: The calibration tunables and their bounds, shared by every fit.
 CALIBRATION = {
     "f": Tunable(symbol="f", lower=0.02, upper=20.0, scale=1.0, per="f"),
-    "cd0": Tunable(symbol="cd0", lower=1e-4, upper=10.0, scale=1.0, per="cd0"),
+    # absolute bounds (a C_D0 of 10 is far past any drag device), scale relative
+    "cd0": Tunable(symbol="cd0", lower=1e-4, upper=10.0, scale=1.0, per=None, scale_per="cd0"),
     "psi": Tunable(symbol="psi", lower=-math.radians(15.0), upper=math.radians(15.0),
                    scale=0.02, unit="rad"),
 }

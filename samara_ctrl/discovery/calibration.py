@@ -10,8 +10,8 @@ its objective; here the objective is stated and minimised with
 toolbox (:class:`samara_ctrl.discovery.equilibria.SteadyRows`, exact
 implicit-function sensitivities), within the bounds of the registry
 (:data:`samara_ctrl.plant.effects.CALIBRATION`) -- the same fit the steady
-discrepancy workflow uses for its baseline.  ``samara_ctrl.fitting`` is
-this module under its former name.
+discrepancy workflow uses for its baseline.  (It was ``samara_ctrl.fitting``
+before the package layout.)
 
 Objective
 ---------

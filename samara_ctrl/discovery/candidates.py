@@ -25,13 +25,6 @@ CALIBRATED = ("f", "cd0")
 AT_BOUND_TOL = 1e-6
 
 _BY_SYMBOL = {**CALIBRATION, **{e.symbol: e for e in EFFECTS.values()}}
-#: Known deviation of the registry from the search ranges every discovery and
-#: calibration fit has used: ``CALIBRATION["cd0"]`` scales its bounds by the
-#: specimen's C_D0 (``per="cd0"`` applies to bounds and scale alike), while the
-#: fits search the absolute range 1e-4 <= C_D0 <= 10 (the golden outputs depend
-#: on it to 1e-6).  Delete this entry when plant/effects.py states absolute
-#: C_D0 bounds; nothing else here needs to change.
-_ABSOLUTE_BOUNDS = {"cd0": (1e-4, 10.0)}
 
 
 def candidate_effect(name: str):
@@ -94,7 +87,7 @@ def search_bounds(t, params) -> tuple:
     -------
     tuple of float
     """
-    return _ABSOLUTE_BOUNDS.get(t.symbol) or t.bounds(params)
+    return t.bounds(params)
 
 
 def check_candidates(candidates) -> list:

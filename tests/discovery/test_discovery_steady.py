@@ -184,7 +184,7 @@ def table2_discovery():
 
 def test_table2_baseline_equals_the_independent_table1_refit(table2_discovery):
     """The pooled baseline (f, C_D0 per specimen) is the same least-squares problem as
-    samara_ctrl.fitting's per-specimen Table 1 refit: same optimum, to 1e-6."""
+    samara_ctrl.discovery.calibration's per-specimen Table 1 refit: same optimum, to 1e-6."""
     d = table2_discovery
     fits = fit_catalogue("table2")
     assert d.baseline_.chi2 == pytest.approx(sum(f.objective for f in fits), rel=1e-6)
@@ -206,7 +206,7 @@ def test_table2_finding(table2_discovery):
 
 def test_required_roll_offset_matches_the_table4_refit(table2_discovery):
     """Per specimen, (f, C_D0, psi0) solved exactly is the Table 4 refit (f, C_D0, psi) of
-    samara_ctrl.fitting, wherever that one is inside its +-15 deg bound."""
+    samara_ctrl.discovery.calibration, wherever that one is inside its +-15 deg bound."""
     req = table2_discovery.required_effect(table2(), list(CATALOGUE))
     for f in fit_catalogue("table4"):
         name = f.specimen
