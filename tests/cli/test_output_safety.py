@@ -24,7 +24,7 @@ from samara_ctrl.output_files import (
 )
 from samara_ctrl.report import MARKER, REPORT_FILES, ReportError, write_report
 
-NORBERG_TOML = Path(__file__).resolve().parents[1] / "plant" / "data" / "specimens" / "norberg.toml"
+NORBERG_TOML = Path(__file__).resolve().parents[2] / "plant" / "data" / "specimens" / "norberg.toml"
 
 
 def digest(path) -> str:

@@ -27,7 +27,7 @@ import pytest
 
 from samara_ctrl.cli import main
 
-NORBERG = (Path(__file__).resolve().parents[1] / "plant" / "data" / "specimens"
+NORBERG = (Path(__file__).resolve().parents[2] / "plant" / "data" / "specimens"
            / "norberg.toml").read_text()
 GOOD_TOML = ('name = "seed"\nmass = 1.3e-4\nradius = 0.035\nchord = 0.0096\nf = 0.238\n'
              'cd0 = 0.124\n')

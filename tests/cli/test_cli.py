@@ -22,7 +22,7 @@ import pytest
 
 from samara_ctrl.cli import main
 
-NORBERG_TOML = Path(__file__).resolve().parents[1] / "plant" / "data" / "specimens" / "norberg.toml"
+NORBERG_TOML = Path(__file__).resolve().parents[2] / "plant" / "data" / "specimens" / "norberg.toml"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CSV_HEADER = "t,theta,theta_dot,phi_dot,v0"
 X0 = [0.785, 0.175, 25.13, -0.4]
