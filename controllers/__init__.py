@@ -1,16 +1,37 @@
 """Controllers for the samara plant (installed as ``samara_ctrl.controllers``).
 
 * :mod:`.actuators` - flap servo, drag actuator, the controlled plant;
-* :mod:`.reachability` - steady input-to-output maps and reachable references;
+* :mod:`.loops` - the loop tables: channels, box and rate limits, default
+  scales, the actuator-range check, :class:`LimitedCommands`;
+* :mod:`.reachability` - steady input-to-output maps, reachable references
+  and the reachable-reference table;
 * :mod:`.lqr` - discrete LQR with integral action (pitch, heave, MIMO);
-* :mod:`.mpc` - nonlinear MPC with CasADi (IPOPT and a fast SQP option);
+* :mod:`.ocp` - the MPC problem description (:class:`MPCProblem`), the solver
+  settings (:class:`SolverSettings`) and :func:`build_solver`;
+* :mod:`.prediction`, :mod:`.transcription`, :mod:`.mpc_solver` - the
+  prediction model, the multiple-shooting layout and the built solver;
+* :mod:`.mpc` - the MPC runtime (:class:`MPCController`: call, reset,
+  fallback, statistics, plan);
 * :mod:`.codegen` - the compiled-code cache (private folder, verified artefacts).
 """
 
 from .actuators import CL_INPUTS, CL_STATES, ControlledPlant, DragActuator, FlapServo, controlled_plant
+from .loops import (CHANNELS, DEFAULT_MPC_SCALES, DEFAULT_SCALES, INPUT_NAMES, LOOPS, MIMO_SCALES,
+                    OUTPUT_NAMES, ActuatorRangeError, LimitedCommands, box_limits, channels,
+                    check_actuator_range, check_loop, rate_limits)
 from .lqr import LQRController, design_lqr, loop_margins
-from .reachability import LOOPS, UnreachableReference, reference_trim, steady_map
+from .mpc import MPCController
+from .mpc_solver import MPCSolver, StepFailure
+from .ocp import DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem, SolverSettings, build_solver
+from .reachability import ReachableTable, UnreachableReference, reference_trim, steady_map
 
 __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapServo",
            "controlled_plant", "LQRController", "design_lqr", "loop_margins", "LOOPS",
-           "UnreachableReference", "reference_trim", "steady_map"]
+           "UnreachableReference", "reference_trim", "steady_map",
+           # the loop tables
+           "CHANNELS", "INPUT_NAMES", "OUTPUT_NAMES", "DEFAULT_SCALES", "DEFAULT_MPC_SCALES",
+           "MIMO_SCALES", "ActuatorRangeError", "check_actuator_range", "check_loop", "channels",
+           "box_limits", "rate_limits", "LimitedCommands", "ReachableTable",
+           # MPC: description + settings -> solver -> runtime
+           "MPCProblem", "SolverSettings", "build_solver", "MPCSolver", "StepFailure",
+           "MPCController", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL"]

@@ -21,7 +21,7 @@ import casadi as ca
 import control as ct
 import numpy as np
 
-from samara_ctrl.plant import DEFAULT_NODES, PARAM_NAMES, get_model
+from samara_ctrl.plant import DEFAULT_NODES, PARAM_NAMES, as_params, get_model
 from samara_ctrl.errors import InputError
 
 __all__ = ["FlapServo", "DragActuator", "ControlledPlant", "controlled_plant",
@@ -89,6 +89,10 @@ class FlapServo(_Actuator):
         Angle limits (rad), default -+15 deg.
     rate_limit : float
         Rate limit (rad/s), default 10.5 (a 0.1 s / 60 deg hobby servo).
+    name : str
+        Signal name of the actuator state (the command is ``name + "_cmd"``).
+    unit : str
+        Unit of the state.
     """
 
     tau: float = 0.02
@@ -111,6 +115,10 @@ class DragActuator(_Actuator):
         Limits, default [0.02, 1.0].
     rate_limit : float
         Rate limit (1/s), default 5.
+    name : str
+        Signal name of the actuator state (the command is ``name + "_cmd"``).
+    unit : str
+        Unit of the state.
     """
 
     tau: float = 0.05
@@ -134,6 +142,8 @@ class ControlledPlant:
         ``f(x6, u3, p) -> xdot`` built from the one samara model.
     jac : casadi.Function
         ``jac(x6, u3, p) -> (A, B)`` exact AD.
+    n_nodes : int
+        Quadrature nodes of the blade-element integrals.
     """
 
     params: object
@@ -151,13 +161,34 @@ class ControlledPlant:
         return self.params.vector()
 
     def equilibrium(self, tr) -> tuple:
-        """State and input of the controlled plant at a trim (actuators at rest)."""
+        """State and input of the controlled plant at a trim (actuators at rest).
+
+        Parameters
+        ----------
+        tr : TrimResult
+            The trim.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            The 6-state and the 3 inputs ``(psi_cmd, cd0_cmd, w = 0)``.
+        """
         x = np.concatenate([tr.x, [tr.psi, tr.cd0]])
         u = np.array([tr.psi, tr.cd0, tr.w])
         return x, u
 
     def linearize(self, tr) -> ct.StateSpace:
-        """Exact linearisation about a trim, as a named ``StateSpace``."""
+        """Exact linearisation about a trim, as a named ``StateSpace``.
+
+        Parameters
+        ----------
+        tr : TrimResult
+            The trim.
+
+        Returns
+        -------
+        control.StateSpace
+        """
         x, u = self.equilibrium(tr)
         A, B = (np.asarray(m) for m in self.jac(x, u, self.p))
         return ct.ss(A, B, np.eye(6), np.zeros((6, 3)), states=list(CL_STATES),
@@ -212,8 +243,13 @@ def controlled_plant(spec="norberg", servo: FlapServo | None = None,
     Parameters
     ----------
     spec : str, Path or SamaraParams
+        Specimen name, TOML file or parameters (:func:`samara_ctrl.plant.as_params`).
     servo : FlapServo, optional
+        Default ``FlapServo()``.
     drag : DragActuator, optional
+        Default ``DragActuator()``.
+    n_nodes : int, optional
+        Quadrature nodes of the blade-element integrals.
 
     Returns
     -------
@@ -221,8 +257,7 @@ def controlled_plant(spec="norberg", servo: FlapServo | None = None,
         States ``theta, theta_dot, phi_dot, v0, psi, cd0``; inputs
         ``psi_cmd, cd0_cmd, w``.
     """
-    from samara_ctrl.plant.system import resolve_params
     servo = servo or FlapServo()
     drag = drag or DragActuator()
     f, jac = _functions(servo, drag, n_nodes)
-    return ControlledPlant(resolve_params(spec), servo, drag, f, jac, n_nodes)
+    return ControlledPlant(as_params(spec), servo, drag, f, jac, n_nodes)

@@ -44,12 +44,14 @@ from pathlib import Path
 
 import casadi as ca
 
+from samara_ctrl.errors import InputError, SamaraError
+
 try:                                   # POSIX only; without it builds are still atomic
     import fcntl
 except ImportError:                    # pragma: no cover - Windows
     fcntl = None
 
-__all__ = ["CacheRefused", "cache_dir", "compiler_command", "artefact_key", "compile_source",
+__all__ = ["CacheRefused", "CompilerError", "cache_dir", "compiler_command", "artefact_key", "compile_source",
            "generate_source", "CACHE_ENV"]
 
 #: Environment variable naming the cache folder explicitly.
@@ -62,8 +64,12 @@ _BUILD_TIMEOUT = 900.0
 _LOADED: dict = {}
 
 
-class CacheRefused(OSError):
+class CacheRefused(SamaraError, OSError):
     """A cache folder that is not private to the current user."""
+
+
+class CompilerError(SamaraError, OSError):
+    """The compiler could not be run or its library could not be verified (the message says why)."""
 
 
 def _uid():
@@ -146,7 +152,7 @@ def compiler_command() -> list:
     try:
         argv = shlex.split(cc) if cc else []
     except ValueError as exc:
-        raise OSError(f"CC={cc!r} is not a valid command line: {exc}") from None
+        raise CompilerError(f"CC={cc!r} is not a valid command line: {exc}") from None
     return argv or ["gcc"]
 
 
@@ -154,7 +160,7 @@ def _cflags(cflags: str) -> list:
     try:
         return shlex.split(cflags)
     except ValueError as exc:
-        raise ValueError(f"compiler flags {cflags!r} are not a valid command line: {exc}") from None
+        raise InputError(f"compiler flags {cflags!r} are not a valid command line: {exc}") from None
 
 
 def artefact_key(source: str, cc: list, cflags: list) -> str:
@@ -247,11 +253,11 @@ def _build(d: Path, stem: str, source: str, cc: list, flags: list, lib: Path, re
             subprocess.run(cmd, check=True, capture_output=True, timeout=_BUILD_TIMEOUT)
         except subprocess.CalledProcessError as exc:
             msg = (exc.stderr or b"").decode(errors="replace").strip().splitlines()
-            raise RuntimeError(f"{shlex.join(cmd[:len(cc)])} exited with status {exc.returncode}"
+            raise CompilerError(f"{shlex.join(cmd[:len(cc)])} exited with status {exc.returncode}"
                                + (f": {msg[-1]}" if msg else "")) from None
         size = os.path.getsize(tmp)
         if size == 0:
-            raise RuntimeError(f"{shlex.join(cc)} produced an empty library")
+            raise CompilerError(f"{shlex.join(cc)} produced an empty library")
         record = {"key": key, "sha256": _sha256_file(Path(tmp)), "size": size,
                   "compiler": cc, "flags": flags, "casadi": ca.__version__,
                   "platform": [sys.platform, platform.machine()]}
@@ -320,7 +326,7 @@ def compile_source(name: str, source: str, fallback: ca.Function, cflags: str = 
                     _build(d, stem, source, cc, flags, lib, rec, key)
                     bad = _verify(lib, rec, key)
                     if bad is not None:
-                        raise RuntimeError(f"the fresh build failed verification ({bad})")
+                        raise CompilerError(f"the fresh build failed verification ({bad})")
         ext = ca.external(name, str(lib))
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)

@@ -29,15 +29,10 @@ import control as ct
 import numpy as np
 
 from .actuators import CL_STATES
-from .reachability import LOOPS, target_trim
-from samara_ctrl.errors import InputError
+from .loops import _CHANNELS, _IN_NAMES, _OUT_NAMES, DEFAULT_SCALES, box_limits, channels  # noqa: F401
+from .reachability import target_trim
 
-__all__ = ["LQRController", "design_lqr", "loop_margins"]
-
-_CHANNELS = {"pitch": ([0], [0]), "heave": ([3], [1]), "heave-psi": ([3], [0]),
-             "mimo": ([0, 3], [0, 1])}
-_OUT_NAMES = {0: "theta", 3: "v0"}
-_IN_NAMES = {0: "psi_cmd", 1: "cd0_cmd"}
+__all__ = ["LQRController", "design_lqr", "loop_margins", "DEFAULT_SCALES"]
 
 
 @dataclass
@@ -51,13 +46,29 @@ class LQRController:
     Attributes
     ----------
     loop : str
+        The loop (:data:`~samara_ctrl.controllers.loops.LOOPS`).
+    cplant : ControlledPlant
+        The plant it was designed for.
+    trim : TrimResult
+        Design operating point.
     dt : float
+        Sample time (s).
     K : ndarray
         Gain on ``[x - x_ref; z]`` (rows: the loop's inputs).
     A_aug, B_aug : ndarray
         Discrete augmented plant used for the design.
-    trim : TrimResult
-        Design operating point.
+    outputs, inputs : list of int
+        Tracked state indices and moved command indices.
+    Q, R : ndarray
+        The design weights.
+    name : str
+        Label (default ``"lqr-<loop>"``).
+    z : ndarray
+        Integrator states.
+    fallbacks : int
+        Always 0 (the protocol of the MPC).
+    _ref_cache : dict
+        Targets by reference (private).
     """
 
     loop: str
@@ -88,6 +99,15 @@ class LQRController:
     def target(self, ref) -> tuple:
         """``(x_ref, u_ref)`` of the controlled plant for ``ref = (theta_ref, v0_ref)``.
 
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref (rad), v0_ref (m/s))``.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+
         Raises
         ------
         UnreachableReference
@@ -105,8 +125,7 @@ class LQRController:
         du = -self.K @ full
         u = u_ref[:2].copy()
         u[self.inputs] += du
-        lo = np.array([self.cplant.servo.lower, self.cplant.drag.lower])
-        hi = np.array([self.cplant.servo.upper, self.cplant.drag.upper])
+        lo, hi = box_limits(self.cplant)
         sat = (u < lo) | (u > hi)
         u = np.clip(u, lo, hi)
         if not np.any(sat[self.inputs]):          # conditional integration (anti-windup)
@@ -156,6 +175,12 @@ class LQRController:
         return loop_margins(self)
 
     def summary(self) -> dict:
+        """Name, loop, closed-loop poles and margins, as a JSON-ready dict.
+
+        Returns
+        -------
+        dict
+        """
         poles = self.closed_loop_poles_s
         return {"name": self.name, "loop": self.loop, "dt": self.dt,
                 "inputs": [_IN_NAMES[i] for i in self.inputs],
@@ -203,6 +228,11 @@ def loop_margins(ctrl: LQRController) -> dict:
     unbounded, as for LQR), ``gain_margin_down_db`` the gain *reduction*
     (negative dB; None when unbounded).
 
+    Parameters
+    ----------
+    ctrl : LQRController
+        The design.
+
     Returns
     -------
     dict
@@ -241,12 +271,6 @@ def loop_margins(ctrl: LQRController) -> dict:
     return out
 
 
-#: Bryson-style scales: the deviation each state/input may take.
-DEFAULT_SCALES = {"theta": math.radians(0.5), "theta_dot": 2.0, "phi_dot": 20.0, "v0": 0.005,
-                  "psi": math.radians(10), "cd0": 0.5, "int_theta": math.radians(0.15),
-                  "int_v0": 0.0015, "psi_cmd": math.radians(4), "cd0_cmd": 0.3}
-
-
 def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
                scales: dict | None = None) -> LQRController:
     """Design a discrete LQR with integral action for one loop.
@@ -254,7 +278,9 @@ def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
     Parameters
     ----------
     cplant : ControlledPlant
+        The plant to design for.
     loop : {"pitch", "heave", "heave-psi", "mimo"}
+        Which inputs move and which outputs are tracked.
     dt : float
         Sample time (s), default 0.02 (50 Hz).
     trim : TrimResult, optional
@@ -268,12 +294,10 @@ def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
     """
     from samara_ctrl.plant import trim as do_trim
 
-    if loop not in LOOPS:
-        raise InputError(f"unknown loop {loop!r}; use one of {LOOPS}")
+    outs, ins = channels(loop)
     sc = dict(DEFAULT_SCALES, **(scales or {}))
     tr = trim if trim is not None else do_trim(cplant.params)
     lin = cplant.linearize(tr)
-    outs, ins = _CHANNELS[loop]
     A, B = np.asarray(lin.A), np.asarray(lin.B)[:, ins]
     sysd = ct.c2d(ct.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")   # exact ZOH
     Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)

@@ -10,6 +10,11 @@ inputs a loop may move:
 ``"heave-psi"`` v0 through psi (cd0 held) - often NOT reachable: the
              psi -> v0 map is not monotonic (Fig. 6(a));
 ``"mimo"``   theta and v0 through psi and cd0.
+
+The loop tables live in :mod:`samara_ctrl.controllers.loops`.
+:class:`ReachableTable` interpolates batched trims over the box, so that a
+controller finds the target of a new reference in the loop without a trim
+solve (the MPC's online references).
 """
 
 from __future__ import annotations
@@ -20,13 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from samara_ctrl.plant import TrimError, trim, trim_batch
 from samara_ctrl.errors import InputError, SamaraError
+from samara_ctrl.plant import TrimError, trim, trim_batch
+
+from .loops import LOOPS, box_limits, channels, check_loop
 
 __all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "target_trim",
-           "LOOPS"]
-
-LOOPS = ("pitch", "heave", "heave-psi", "mimo")
+           "ReachableTable", "LOOPS"]
 
 
 class UnreachableReference(SamaraError, ValueError):
@@ -60,7 +65,28 @@ class SteadyMap:
 
 
 def steady_map(cplant, input: str, n: int = 121, held=None) -> SteadyMap:
-    """Steady theta and v0 as one input sweeps its actuator range (batched trims)."""
+    """Steady theta and v0 as one input sweeps its actuator range (batched trims).
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        Its actuators give the range.
+    input : {"psi", "cd0"}
+        The swept input.
+    n : int, optional
+        Number of trims (default 121).
+    held : float, optional
+        Value of the other input (default: its trim value).
+
+    Returns
+    -------
+    SteadyMap
+
+    Raises
+    ------
+    InputError
+        For an unknown input.
+    """
     p = cplant.params
     tr0 = trim(p)
     if input == "psi":
@@ -88,7 +114,9 @@ def reference_trim(cplant, loop: str, theta_ref: float | None = None,
     Parameters
     ----------
     cplant : ControlledPlant
+        The plant (its actuators give the input box).
     loop : {"pitch", "heave", "heave-psi", "mimo"}
+        Which inputs may move.
     theta_ref : float, optional
         Pitch reference (rad) for ``pitch`` and ``mimo``.
     v0_ref : float, optional
@@ -105,8 +133,7 @@ def reference_trim(cplant, loop: str, theta_ref: float | None = None,
     UnreachableReference
         With the reachable range found from trims over the input box.
     """
-    if loop not in LOOPS:
-        raise InputError(f"unknown loop {loop!r}; use one of {LOOPS}")
+    check_loop(loop)
     p = cplant.params
     tr0 = trim(p)
     if loop == "pitch":
@@ -204,3 +231,136 @@ def target_trim(cplant, loop: str, trim, ref):
     if abs(th - trim.theta) < 1e-12 and abs(v0 - trim.v0) < 1e-12:
         return trim
     return reference_trim(cplant, loop, theta_ref=th, v0_ref=v0)
+
+
+class ReachableTable:
+    """Steady states over the actuator box, interpolated: references -> targets.
+
+    Built once from batched trims (:func:`samara_ctrl.plant.trim_batch`):
+    for the single-input loops over the moving input's range (the other
+    input held at the trim), for ``"mimo"`` over a grid of both inputs.
+    Cubic splines of the equilibrium states in the inputs give the target of
+    any reference without a trim solve; outside the reachable set the
+    reference saturates to the nearest reachable one.
+
+    For a single-input loop the reachable range is that of the monotonic
+    branch of the steady map through the trim input (the branch the exact
+    :func:`~samara_ctrl.controllers.reachability.reference_trim` picks: the
+    crossing nearest the nominal input).  For ``"mimo"`` "nearest" is in the
+    Bryson-scaled distance ``((theta - theta_ref)/s_theta)^2 + ((v0 -
+    v0_ref)/s_v0)^2``.
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        The plant whose actuator box is swept.
+    loop : str
+        One of :data:`LOOPS`.
+    trim : TrimResult
+        Gives the held input and the nominal branch.
+    n : int
+        Grid points per input (default 161 for one input, 41 per input for
+        ``"mimo"``).
+    scales : (float, float)
+        ``(s_theta, s_v0)`` for the mimo distance.
+    """
+
+    def __init__(self, cplant, loop, trim, n=None, scales=(math.radians(0.5), 0.005)):
+        from scipy.interpolate import CubicSpline, RectBivariateSpline
+
+        self.loop = loop
+        self.scales = np.asarray(scales, dtype=float)
+        pv = np.asarray(cplant.p, dtype=float)
+        lo, hi = box_limits(cplant)
+        self.lo, self.hi = lo, hi
+        outs, ins = channels(loop)
+        self.outputs, self.inputs = outs, ins
+        held = np.array([trim.psi, trim.cd0])
+        if len(ins) == 1:
+            j, i = ins[0], outs[0]
+            n = n or 161
+            grid = np.linspace(lo[j], hi[j], n)
+            u = np.repeat(held[:, None], n, axis=1)
+            u[j] = grid
+            X = trim_batch(np.repeat(pv[:, None], n, axis=1), u[0], u[1]).x
+            y = X[i]
+            dy = np.diff(y)
+            k0 = int(np.clip(np.searchsorted(grid, held[j]) - 1, 0, n - 2))
+            sgn = np.sign(dy[k0])
+            a = k0
+            while a > 0 and np.sign(dy[a - 1]) == sgn:
+                a -= 1
+            b = k0
+            while b < n - 2 and np.sign(dy[b + 1]) == sgn:
+                b += 1
+            sl = slice(a, b + 2)
+            ub, yb = grid[sl], y[sl]
+            order = np.argsort(yb)
+            self._u_of_y = CubicSpline(yb[order], ub[order])
+            self._x_of_u = CubicSpline(grid, X, axis=1)
+            self.range = (float(yb.min()), float(yb.max()))
+            self._held = held
+        else:
+            n = n or 41
+            gp, gc = np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n)
+            P, C = np.meshgrid(gp, gc, indexing="ij")
+            X = trim_batch(np.repeat(pv[:, None], n * n, axis=1), P.ravel(), C.ravel()).x
+            self._grid = (P.ravel(), C.ravel(), X)
+            self._spl = [RectBivariateSpline(gp, gc, X[r].reshape(n, n), kx=3, ky=3)
+                         for r in range(4)]
+
+    def _state_2d(self, z, dx=0, dy=0):
+        return np.array([float(s.ev(z[0], z[1], dx=dx, dy=dy)) for s in self._spl])
+
+    def lookup(self, ref):
+        """``(x_ref, u_ref, reached, saturated)`` for ``ref = (theta_ref, v0_ref)``.
+
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref (rad), v0_ref (m/s))``.
+
+        Returns
+        -------
+        tuple
+            ``x_ref`` (6), ``u_ref`` (3, the wind 0), ``reached`` (the
+            reference actually targeted: ``ref`` itself unless ``saturated``)
+            and ``saturated`` (bool).
+        """
+        ref = np.asarray(ref, dtype=float)
+        if len(self.inputs) == 1:
+            j, i = self.inputs[0], self.outputs[0]
+            r = float(ref[0 if i == 0 else 1])
+            rc = float(np.clip(r, *self.range))
+            uj = float(np.clip(self._u_of_y(rc), self.lo[j], self.hi[j]))
+            u = self._held.copy()
+            u[j] = uj
+            xs = np.asarray(self._x_of_u(uj), dtype=float)
+            reached = ref.copy()
+            reached[0 if i == 0 else 1] = rc
+            sat = abs(rc - r) > 1e-12 * (1.0 + abs(r))
+        else:
+            from scipy.optimize import least_squares
+
+            sc = self.scales
+
+            def res(z):
+                s = self._state_2d(z)
+                return np.array([s[0] - ref[0], s[3] - ref[1]]) / sc
+
+            def jac(z):
+                gx, gy = self._state_2d(z, dx=1), self._state_2d(z, dy=1)
+                return np.array([[gx[0], gy[0]], [gx[3], gy[3]]]) / sc[:, None]
+
+            P, C, X = self._grid
+            d = ((X[0] - ref[0]) / sc[0]) ** 2 + ((X[3] - ref[1]) / sc[1]) ** 2
+            z0 = np.array([P[np.argmin(d)], C[np.argmin(d)]])
+            sol = least_squares(res, z0, jac=jac, bounds=(self.lo, self.hi), xtol=1e-15,
+                                ftol=1e-15, gtol=1e-15, method="trf")
+            u = np.clip(sol.x, self.lo, self.hi)
+            xs = self._state_2d(u)
+            sat = bool(np.max(np.abs(res(u))) > 1e-3)     # 1e-3 Bryson scales
+            reached = np.array([xs[0], xs[3]]) if sat else ref.copy()
+        x_ref = np.concatenate([xs, u])
+        x_ref[1] = 0.0                                   # steady: no pitch rate
+        return x_ref, np.array([u[0], u[1], 0.0]), reached, bool(sat)

@@ -12,7 +12,7 @@ from samara_ctrl.closed_loop import (dryden_turbulence, gust_one_minus_cos, gust
 from samara_ctrl.controllers import (DragActuator, FlapServo, UnreachableReference,
                                      controlled_plant, design_lqr, reference_trim, steady_map)
 from samara_ctrl.plant import get_model, simulate, trim
-from samara_ctrl.scenarios import OpenLoop, run_scenario
+from samara_ctrl.closed_loop import OpenLoop, run_scenario
 
 
 @pytest.fixture(scope="module")

@@ -145,13 +145,32 @@ def test_unreachable_reference_raises_before_simulation(cplant, tr, loop, factor
         ctrl.target(ref(1.0))
 
 
+def inject_failures(monkeypatch, ctrl, when):
+    """Declare the solves of some samples failed: the solver call raises there.
+
+    ``when`` is a set of sample indices (counted from ``reset()``) or
+    ``fn(k) -> bool``.  The failure goes through the controller's own path
+    (an exception from the solver call -> fallback), as a crashed solver would.
+    """
+    real = ctrl.ocp_solver.solve
+    hit = when if callable(when) else (lambda k: k in when)
+
+    def solve(*args, **kwargs):
+        if hit(ctrl.k):
+            raise RuntimeError(f"injected failure at sample {ctrl.k} (test)")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ctrl.ocp_solver, "solve", solve)
+
+
 @pytest.mark.parametrize("fallback", ["hold", "lqr"])
-def test_injected_failure_falls_back(cplant, tr, fallback):
+def test_injected_failure_falls_back(cplant, tr, fallback, monkeypatch):
     bad = {30, 31, 32, 60}
-    ctrl = MPCController(cplant, "pitch", trim=tr, fallback=fallback, inject_failure_at=bad)
+    ctrl = MPCController(cplant, "pitch", trim=tr, fallback=fallback)
+    inject_failures(monkeypatch, ctrl, bad)
     ref = pitch_step(tr, 2.0)
     res = simulate_closed_loop(cplant, ctrl, 2.0, dt=DT, trim=tr, reference=ref)
-    assert res.fallbacks == len(bad) == ctrl.fallbacks
+    assert res.fallbacks == len(bad) == ctrl.fallbacks == ctrl.stats()["exceptions"]
     assert [e["k"] for e in ctrl.fallback_log] == sorted(bad)
     assert all("injected" in e["reason"] and e["action"] == fallback for e in ctrl.fallback_log)
     assert res.t_samples.size == 100                     # the run completed
@@ -161,10 +180,16 @@ def test_injected_failure_falls_back(cplant, tr, fallback):
     assert_inputs_feasible(cplant, ctrl, res, np.array([tr.psi, tr.cd0]))
     th = res.response.states[0]
     assert abs(th[-1] - (tr.theta + math.radians(2.0))) < math.radians(0.1)
-    # a callable hook too
-    ctrl2 = MPCController(cplant, "pitch", trim=tr, inject_failure_at=lambda k, t, x: k == 5)
+    # a predicate too
+    ctrl2 = MPCController(cplant, "pitch", trim=tr)
+    inject_failures(monkeypatch, ctrl2, lambda k: k == 5)
     res2 = simulate_closed_loop(cplant, ctrl2, 0.2, dt=DT, trim=tr)
     assert res2.fallbacks == 1
+
+
+def test_no_failure_injection_hook_in_the_library(cplant, tr):
+    with pytest.raises(TypeError, match="inject_failure_at.*valid"):
+        MPCController(cplant, "pitch", trim=tr, inject_failure_at={3})
 
 
 def test_solver_failure_is_caught(cplant, tr, monkeypatch):
@@ -175,7 +200,7 @@ def test_solver_failure_is_caught(cplant, tr, monkeypatch):
 
     ctrl.reset()
     x, _ = cplant.equilibrium(tr)
-    monkeypatch.setattr(ctrl, "_nlpsol", boom)
+    monkeypatch.setattr(ctrl.ocp_solver, "nlpsol", boom)
     u = ctrl(0.0, x, (tr.theta, tr.v0))
     np.testing.assert_array_equal(u, [tr.psi, tr.cd0])
     assert ctrl.fallbacks == 1 and "exploded" in ctrl.fallback_log[0]["reason"]

@@ -11,11 +11,12 @@ import warnings
 import numpy as np
 import pytest
 
-from samara_ctrl.closed_loop import gust_step, simulate_closed_loop
-from samara_ctrl.controllers import DragActuator, FlapServo, controlled_plant, design_lqr
+from samara_ctrl.closed_loop import (ScenarioLoopError, gust_step, make_controller, run_scenario,
+                                     simulate_closed_loop)
+from samara_ctrl.controllers import (ActuatorRangeError, DragActuator, FlapServo, LimitedCommands,
+                                     StepFailure, controlled_plant, design_lqr)
 from samara_ctrl.controllers import mpc as mpc_mod
-from samara_ctrl.controllers.mpc import ActuatorRangeError, MPCController
-from samara_ctrl.scenarios import ScenarioLoopError, make_controller, run_scenario
+from samara_ctrl.controllers.mpc import MPCController
 
 DT = 0.02
 T_END = 2.5
@@ -44,37 +45,6 @@ def _violations(cplant, ctrl, res, tr):
     return int(np.sum(box)), int(np.sum(rate))
 
 
-class LimitedCommands:
-    """A controller whose commands are clipped to the actuators' box and rate limits.
-
-    The comparison the acceptance line asks for is at equal applied-input
-    limits: the raw LQR's first command after a wind step breaks the rate limit
-    (the one violation the MPC is forbidden), so the LQR is also run with its
-    commands limited as a flight computer would apply them.
-    """
-
-    def __init__(self, ctrl, cplant, tr, dt):
-        self.ctrl, self.name = ctrl, ctrl.name + " (limited)"
-        self.lo = np.array([cplant.servo.lower, cplant.drag.lower])
-        self.hi = np.array([cplant.servo.upper, cplant.drag.upper])
-        self.mm = np.array([cplant.servo.rate_limit, cplant.drag.rate_limit]) * dt
-        self.u0 = np.array([tr.psi, tr.cd0])
-        self.reset()
-
-    def reset(self):
-        self.ctrl.reset()
-        self.prev = self.u0.copy()
-
-    def __call__(self, t, x, ref):
-        u = np.asarray(self.ctrl(t, x, ref), dtype=float)
-        u = np.clip(np.clip(u, self.prev - self.mm, self.prev + self.mm), self.lo, self.hi)
-        self.prev = u
-        return u
-
-    def __getattr__(self, name):
-        return getattr(self.ctrl, name)
-
-
 def _dtheta(res, tr):
     return float(np.degrees(np.max(np.abs(res.response.states[0] - tr.theta))))
 
@@ -89,7 +59,7 @@ def test_wind_step_inputs_stay_inside_limits(cplant, tr, loop, amp):
     assert _violations(cplant, ctrl, res, tr) == (0, 0)
     st = ctrl.stats()
     # every fallback is counted once, by kind, and in the result
-    kinds = ("solver_failures", "nan_steps", "infeasible_moves", "exceptions", "injected")
+    kinds = ("solver_failures", "nan_steps", "infeasible_moves", "exceptions")
     assert res.fallbacks == ctrl.fallbacks == sum(st[k] for k in kinds) == len(ctrl.fallback_log)
     assert res.stats["fallbacks"] == ctrl.fallbacks
     # the wind estimate found the step
@@ -131,16 +101,16 @@ def test_failed_warm_start_is_retried_cold(cplant, tr, monkeypatch):
     """A warm-started solve that fails is solved again from a cold start in the same
     sample; only when that fails too does the LQR take over."""
     ctrl = MPCController(cplant, "mimo", trim=tr)
-    real = ctrl._solve
+    real = ctrl.ocp_solver.solve
     calls = []
 
     def flaky(pv, v0, w0, lx, lg, **kw):
         calls.append(bool(np.any(lx)) or bool(np.any(lg)))
         if len(calls) == 5:                   # one warm-started call fails
-            raise mpc_mod._StepFailure("nan", "non-finite solution (test)")
+            raise StepFailure("nan", "non-finite solution (test)")
         return real(pv, v0, w0, lx, lg, **kw)
 
-    monkeypatch.setattr(ctrl, "_solve", flaky)
+    monkeypatch.setattr(ctrl.ocp_solver, "solve", flaky)
     res = simulate_closed_loop(cplant, ctrl, 0.2, dt=DT, trim=tr)
     st = ctrl.stats()
     assert st["cold_restarts"] == 1 and res.fallbacks == 0
@@ -169,7 +139,7 @@ def test_mimo_wind_step_acceptance(cplant, tr, amp):
                                                              _dtheta(r_lim, tr))
     assert _violations(cplant, mpc, r_mpc, tr) == (0, 0)
     st = mpc.stats()
-    kinds = ("solver_failures", "nan_steps", "infeasible_moves", "exceptions", "injected")
+    kinds = ("solver_failures", "nan_steps", "infeasible_moves", "exceptions")
     assert r_mpc.fallbacks == sum(st[k] for k in kinds) == len(mpc.fallback_log) == 0
     # the LQR's command breaks the rate limit at the step (its one violation)
     assert _violations(cplant, mpc, r_lqr, tr)[1] >= 1
