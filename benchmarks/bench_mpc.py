@@ -62,8 +62,8 @@ def main(argv=None):
     t_end = 2.0 if args.quick else 4.0
 
     from samara_ctrl.closed_loop import dryden_turbulence, simulate_closed_loop
-    from samara_ctrl.controllers import controlled_plant, design_lqr
-    from samara_ctrl.controllers.mpc import DEFAULT_QPSOL, DEFAULT_SOLVER, MPCController
+    from samara_ctrl.controllers import (DEFAULT_QPSOL, DEFAULT_SOLVER, MPCController,
+                                         controlled_plant, design_lqr)
     from samara_ctrl.plant import trim
 
     cp = controlled_plant("norberg")

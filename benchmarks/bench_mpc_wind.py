@@ -2,7 +2,9 @@
 
 For each loop (pitch, mimo) and wind step (+-2, +-3 m/s at t = 0.5 s, a
 2.5 s run on the Norberg specimen at 50 Hz), open loop, the LQR of the loop
-and the default MPC (RTI + hpipm, LQR fallback, wind estimate, cold retry
+(raw, and with its commands clipped to the actuators' box and rate limits by
+:class:`samara_ctrl.controllers.LimitedCommands` - the comparison at equal
+applied-input limits) and the default MPC (RTI + hpipm, LQR fallback, wind estimate, cold retry
 of a failed warm start) are run in the same process, and for each:
 
 * peak and RMS theta deviation from the trim (deg), peak v0 deviation (m/s);
@@ -87,11 +89,9 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=2.5)
     args = ap.parse_args(argv)
 
-    from samara_ctrl.closed_loop import gust_step, simulate_closed_loop
-    from samara_ctrl.controllers import controlled_plant, design_lqr
-    from samara_ctrl.controllers.mpc import MPCController
+    from samara_ctrl.closed_loop import OpenLoop, gust_step, simulate_closed_loop
+    from samara_ctrl.controllers import LimitedCommands, MPCController, controlled_plant, design_lqr
     from samara_ctrl.plant import trim
-    from samara_ctrl.scenarios import OpenLoop
 
     cp = controlled_plant("norberg")
     tr = trim(cp.params)
@@ -105,7 +105,8 @@ def main(argv=None):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # saturation warnings are counted below
             mpc = MPCController(cp, loop, dt=dt, trim=tr)
-        ctrls = [OpenLoop(cp, tr), design_lqr(cp, loop, dt=dt, trim=tr), mpc]
+        ctrls = [OpenLoop(cp, tr), design_lqr(cp, loop, dt=dt, trim=tr),
+                 LimitedCommands(design_lqr(cp, loop, dt=dt, trim=tr), cp, tr, dt), mpc]
         print(f"\nloop {loop!r}:")
         print(f"  {'wind':>5s} {'controller':24s} {'dtheta pk':>9s} {'rms':>6s} {'dv0 pk':>7s} "
               f"{'box/rate viol':>13s} {'fallbacks (solver/nan/move)':>28s} {'clipped':>7s} "
@@ -139,16 +140,17 @@ def main(argv=None):
             if amp not in bounds:                # the same for every loop
                 bounds[amp] = _best_admissible(cp, tr, dt, gust)
             print(f"  {amp:+5.1f} {'best admissible':24s} {bounds[amp]:9.2f}")
-            lq = next((n for n in peaks if n.startswith("lqr")), None)
-            if lq and mpc.name in peaks:
-                summary.append((loop, amp, peaks[mpc.name], peaks[lq], bounds[amp]))
-    print("\nMPC peak theta deviation vs the LQR's (same run) and the best admissible:")
-    for loop, amp, m, lq, b in summary:
-        verdict = ("no worse" if m <= lq + 1e-6 else
-                   "within 0.05 deg" if m <= lq + 0.05 else
-                   "WORSE (LQR below the admissible bound)" if lq < b - 1e-6 else "WORSE")
-        print(f"  {loop:6s} {amp:+5.1f} m/s: MPC {m:6.2f} deg, LQR {lq:6.2f} deg, "
-              f"best admissible {b:6.2f} deg -> {verdict}")
+            lq = next((n for n in peaks if n.startswith("lqr") and "limited" not in n), None)
+            ll = next((n for n in peaks if n.startswith("lqr") and "limited" in n), None)
+            if lq and ll and mpc.name in peaks:
+                summary.append((loop, amp, peaks[mpc.name], peaks[lq], peaks[ll], bounds[amp]))
+    print("\nMPC peak theta deviation vs the LQR's, raw and with limited commands (same run), "
+          "and the best admissible:")
+    for loop, amp, m, lq, ll, b in summary:
+        verdict = ("no worse" if m <= ll + 1e-6 else
+                   "within 0.05 deg" if m <= ll + 0.05 else "WORSE")
+        print(f"  {loop:6s} {amp:+5.1f} m/s: MPC {m:6.2f} deg, LQR {lq:6.2f} deg (limited "
+              f"{ll:6.2f} deg), best admissible {b:6.2f} deg -> {verdict} than the limited LQR")
     print(f"after: {_uptime()}")
     return 0
 

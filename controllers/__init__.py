@@ -23,7 +23,7 @@ from .lqr import LQRController, design_lqr, loop_margins
 from .mpc import MPCController
 from .mpc_solver import MPCSolver, StepFailure
 from .ocp import DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem, SolverSettings, build_solver
-from .reachability import ReachableTable, UnreachableReference, reference_trim, steady_map
+from .reachability import ReachableTable, ReferenceTargets, UnreachableReference, reference_trim, steady_map
 
 __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapServo",
            "controlled_plant", "LQRController", "design_lqr", "loop_margins", "LOOPS",
@@ -31,7 +31,7 @@ __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapSer
            # the loop tables
            "CHANNELS", "INPUT_NAMES", "OUTPUT_NAMES", "DEFAULT_SCALES", "DEFAULT_MPC_SCALES",
            "MIMO_SCALES", "ActuatorRangeError", "check_actuator_range", "check_loop", "channels",
-           "box_limits", "rate_limits", "LimitedCommands", "ReachableTable",
+           "box_limits", "rate_limits", "LimitedCommands", "ReachableTable", "ReferenceTargets",
            # MPC: description + settings -> solver -> runtime
            "MPCProblem", "SolverSettings", "build_solver", "MPCSolver", "StepFailure",
            "MPCController", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL"]

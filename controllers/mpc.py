@@ -71,7 +71,7 @@ from .mpc_solver import BOX_INSET, MOVE_TOL, StepFailure
 from .ocp import (DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem,  # noqa: F401
                   SolverSettings, build_solver, resolve_trim, split_options)
 from .prediction import compiled_stage_function, stage_function  # noqa: F401
-from .reachability import ReachableTable, UnreachableReference, target_trim
+from .reachability import ReachableTable, ReferenceTargets
 
 __all__ = ["MPCController", "MPCProblem", "SolverSettings", "build_solver",
            "DEFAULT_MPC_SCALES", "MIMO_SCALES", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS",
@@ -192,8 +192,6 @@ class MPCController:
 
         t0 = time.perf_counter()
         self.ocp_solver = build_solver(problem, settings)
-        self._ref_cache = {}
-        self._online_cache = {}
         try:
             sc = (problem.scales["theta"], problem.scales["v0"])
             self.table = ReachableTable(problem.cplant, problem.loop, problem.trim, scales=sc)
@@ -202,8 +200,9 @@ class MPCController:
                           "new references in the loop are solved exactly", RuntimeWarning,
                           stacklevel=2)
             self.table = None
+        self.targets = ReferenceTargets(problem.cplant, problem.loop, problem.trim, self.table,
+                                        self.ocp_solver.terminal_weight)
         self.build_time = time.perf_counter() - t0
-        self._last_target = None
         self.reset()
 
     # ------------------------------------------------------------------
@@ -226,15 +225,7 @@ class MPCController:
         UnreachableReference
             If the actuator limits cannot hold the reference in steady state.
         """
-        return self._target(ref)[:2]
-
-    def _target(self, ref):
-        key = tuple(np.round(np.asarray(ref, dtype=float), 12))
-        if key not in self._ref_cache:
-            tr = target_trim(self.cplant, self.loop, self.trim, key)
-            x_ref, u_ref = self.cplant.equilibrium(tr)
-            self._ref_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref))
-        return self._ref_cache[key]
+        return self.targets.exact(ref)[:2]
 
     def prepare(self, reference, t_end: float) -> list:
         """Compute the targets of ``reference(t)`` at every sample of ``[0, t_end)``.
@@ -261,7 +252,7 @@ class MPCController:
             r = tuple(np.asarray(reference(k * self.dt), dtype=float))
             if r not in refs:
                 refs.append(r)
-                self._target(r)
+                self.targets.exact(r)
         return refs
 
     # ------------------------------------------------------------------
@@ -298,7 +289,7 @@ class MPCController:
         """
         s = self.ocp_solver
         x = np.asarray(x, dtype=float).ravel()
-        x_ref, u_ref, P = self._target(ref)
+        x_ref, u_ref, P = self.targets.exact(ref)
         up = x[4:6] if u_prev is None else np.asarray(u_prev, dtype=float)
         up = np.clip(up, s.lower, s.upper)
         v0 = up[s.inputs]
@@ -341,44 +332,21 @@ class MPCController:
             self._lqr.reset()
 
     def _online_target(self, ref):
-        """``(x_ref, u_ref, P)`` in the loop: prepared (exact) targets, else the
-        reachable-set table, saturating an unreachable reference (warned once
-        per run, counted per sample)."""
-        key = tuple(np.round(np.asarray(ref, dtype=float), 12))
-        if key in self._ref_cache:
-            return self._ref_cache[key]
-        if key not in self._online_cache:
-            th, v0 = key
-            if abs(th - self.trim.theta) < 1e-12 and abs(v0 - self.trim.v0) < 1e-12:
-                x_ref, u_ref = self.cplant.equilibrium(self.trim)      # the design point
-                self._online_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref),
-                                           False, key)
-            elif self.table is not None:
-                x_ref, u_ref, reached, sat = self.table.lookup(key)
-                self._online_cache[key] = (x_ref, u_ref, self.terminal_weight(x_ref, u_ref), sat,
-                                           tuple(reached))
-            else:
-                try:
-                    self._online_cache[key] = (*self._target(key), False, key)
-                except UnreachableReference:
-                    if self._last_target is None:
-                        raise
-                    self._online_cache[key] = (*self._last_target[:3], True,
-                                               self._last_target[4])
-        entry = self._online_cache[key]
-        if entry[3]:
+        """``(x_ref, u_ref, P)`` in the loop (:meth:`ReferenceTargets.online`); a
+        saturated reference is warned once per run and counted per sample."""
+        x_ref, u_ref, P, sat, r = self.targets.online(ref)
+        if sat:
             self.saturated_refs += 1
             if not self._warned_saturation:
                 self._warned_saturation = True
-                r = entry[4]
+                key = self.targets.key(ref)
                 warnings.warn(
                     f"{self.name}: reference theta={math.degrees(key[0]):.3f} deg, "
                     f"v0={key[1]:.4f} m/s is not reachable in steady state through the "
                     f"{self.loop!r} loop of {self.cplant.params.name!r}; saturated to the "
                     f"nearest reachable theta={math.degrees(r[0]):.3f} deg, v0={r[1]:.4f} m/s "
                     "(counted in stats()['saturated_refs'])", RuntimeWarning, stacklevel=3)
-        self._last_target = entry
-        return entry[:3]
+        return x_ref, u_ref, P
 
     def _estimate_wind(self, x):
         """Gauss-Newton fit of the wind to the last one-step prediction error."""
@@ -484,8 +452,7 @@ class MPCController:
             if nz:
                 self._lqr.z = self.z.copy()       # one integrator state for both laws
             # the same (possibly saturated) target: no trim solve, no UnreachableReference
-            self._lqr._ref_cache[tuple(np.round(np.asarray(ref, dtype=float), 12))] = (
-                x_ref, u_ref)
+            self._lqr._ref_cache[self.targets.key(ref)] = (x_ref, u_ref)
             u = np.asarray(self._lqr(t, x, ref), dtype=float)
             if nz:
                 self.z = np.asarray(self._lqr.z, dtype=float).copy()

@@ -31,7 +31,7 @@ from samara_ctrl.plant import TrimError, trim, trim_batch
 from .loops import LOOPS, box_limits, channels, check_loop
 
 __all__ = ["UnreachableReference", "SteadyMap", "steady_map", "reference_trim", "target_trim",
-           "ReachableTable", "LOOPS"]
+           "ReachableTable", "ReferenceTargets", "LOOPS"]
 
 
 class UnreachableReference(SamaraError, ValueError):
@@ -364,3 +364,110 @@ class ReachableTable:
         x_ref = np.concatenate([xs, u])
         x_ref[1] = 0.0                                   # steady: no pitch rate
         return x_ref, np.array([u[0], u[1], 0.0]), reached, bool(sat)
+
+
+class ReferenceTargets:
+    """The targets ``(x_ref, u_ref, P)`` of references for one loop, cached.
+
+    Two ways to a target: :meth:`exact` solves the trim that holds the
+    reference (:func:`target_trim`; raises :class:`UnreachableReference`),
+    :meth:`online` - for a reference met in the loop - takes a prepared
+    exact target if there is one, else the design point, else the
+    :class:`ReachableTable` lookup (no trim solve; an unreachable reference
+    saturates to the nearest reachable one), else (no table) the exact solve,
+    holding the last target when that is unreachable.
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        The plant.
+    loop : str
+        One of :data:`LOOPS`.
+    trim : TrimResult
+        The design point.
+    table : ReachableTable or None
+        The interpolated reachable set.
+    weight : callable
+        ``weight(x_ref, u_ref) -> P``, the terminal weight stored with each
+        target.
+    """
+
+    def __init__(self, cplant, loop, trim, table, weight):
+        self.cplant, self.loop, self.trim, self.table = cplant, loop, trim, table
+        self.weight = weight
+        self.exact_cache, self.online_cache = {}, {}
+        self.last = None
+
+    @staticmethod
+    def key(ref) -> tuple:
+        """The cache key of a reference (rounded to 1e-12).
+
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref, v0_ref)``.
+
+        Returns
+        -------
+        tuple
+        """
+        return tuple(np.round(np.asarray(ref, dtype=float), 12))
+
+    def exact(self, ref) -> tuple:
+        """``(x_ref, u_ref, P)`` from the trim that holds ``ref`` (solved once).
+
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref, v0_ref)``.
+
+        Returns
+        -------
+        tuple
+
+        Raises
+        ------
+        UnreachableReference
+            If the actuator limits cannot hold the reference in steady state.
+        """
+        key = self.key(ref)
+        if key not in self.exact_cache:
+            tr = target_trim(self.cplant, self.loop, self.trim, key)
+            x_ref, u_ref = self.cplant.equilibrium(tr)
+            self.exact_cache[key] = (x_ref, u_ref, self.weight(x_ref, u_ref))
+        return self.exact_cache[key]
+
+    def online(self, ref) -> tuple:
+        """``(x_ref, u_ref, P, saturated, reached)`` for a reference met in the loop.
+
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref, v0_ref)``.
+
+        Returns
+        -------
+        tuple
+            ``reached`` is the reference targeted (``ref`` unless ``saturated``).
+        """
+        key = self.key(ref)
+        if key in self.exact_cache:
+            return (*self.exact_cache[key], False, key)
+        if key not in self.online_cache:
+            th, v0 = key
+            if abs(th - self.trim.theta) < 1e-12 and abs(v0 - self.trim.v0) < 1e-12:
+                x_ref, u_ref = self.cplant.equilibrium(self.trim)      # the design point
+                entry = (x_ref, u_ref, self.weight(x_ref, u_ref), False, key)
+            elif self.table is not None:
+                x_ref, u_ref, reached, sat = self.table.lookup(key)
+                entry = (x_ref, u_ref, self.weight(x_ref, u_ref), sat, tuple(reached))
+            else:
+                try:
+                    entry = (*self.exact(key), False, key)
+                except UnreachableReference:
+                    if self.last is None:
+                        raise
+                    entry = (*self.last[:3], True, self.last[4])
+            self.online_cache[key] = entry
+        self.last = self.online_cache[key]
+        return self.last

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 
 from samara_ctrl.controllers import controlled_plant  # noqa: E402
 from samara_ctrl.plots import plot_closed_loop  # noqa: E402
-from samara_ctrl.scenarios import SCENARIOS, run_scenario  # noqa: E402
+from samara_ctrl.closed_loop import SCENARIOS, run_scenario  # noqa: E402
 
 
 def main(argv=None):

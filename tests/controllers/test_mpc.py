@@ -260,3 +260,32 @@ def test_bad_arguments(cplant):
         MPCController(cplant, "pitch", horizon=0)
     with pytest.raises(ValueError, match="fallback"):
         MPCController(cplant, "pitch", fallback="pray")
+
+
+def test_problem_and_settings_objects_equal_keyword_overrides(cplant, tr):
+    from samara_ctrl.controllers import MPCProblem, SolverSettings, build_solver
+    kw = MPCController(cplant, "mimo", dt=DT, horizon=10, solver="ipopt", fallback="hold",
+                       trim=tr)
+    obj = MPCController(problem=MPCProblem(cplant, "mimo", dt=DT, horizon=10, trim=tr),
+                        settings=SolverSettings(solver="ipopt", fallback="hold"))
+    assert kw.problem == obj.problem and kw.settings == obj.settings
+    assert kw.name == obj.name == "mpc-ipopt-mimo" and kw.qpsol is None
+    x, _ = cplant.equilibrium(tr)
+    x = x.copy()
+    x[0] += math.radians(1.0)
+    a, b = kw.plan(x, (tr.theta, tr.v0)), obj.plan(x, (tr.theta, tr.v0))
+    np.testing.assert_array_equal(a["u"], b["u"])
+    # overrides on top of the objects; the solver alone from the builder
+    sq = MPCController(problem=obj.problem, settings=obj.settings, solver="sqp", fallback="lqr")
+    assert sq.settings.qp_solver == "hpipm" and sq.fallback == "lqr" and sq.N == 10
+    s = build_solver(obj.problem)
+    assert s.settings.solver == "rti" and s.nw == obj.nw
+
+
+def test_unknown_option_is_named_with_the_valid_ones(cplant, tr):
+    from samara_ctrl.errors import SamaraError
+    with pytest.raises(TypeError) as exc:
+        MPCController(cplant, "pitch", trim=tr, horizn=10)
+    msg = str(exc.value)
+    assert isinstance(exc.value, SamaraError)
+    assert "'horizn'" in msg and "'horizon'" in msg and "'solver'" in msg

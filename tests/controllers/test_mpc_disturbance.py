@@ -15,7 +15,6 @@ from samara_ctrl.closed_loop import (ScenarioLoopError, gust_step, make_controll
                                      simulate_closed_loop)
 from samara_ctrl.controllers import (ActuatorRangeError, DragActuator, FlapServo, LimitedCommands,
                                      StepFailure, controlled_plant, design_lqr)
-from samara_ctrl.controllers import mpc as mpc_mod
 from samara_ctrl.controllers.mpc import MPCController
 
 DT = 0.02
@@ -189,14 +188,14 @@ def test_varying_reference_needs_no_trim_solve(cplant, tr, monkeypatch):
         calls.append(a)
         raise AssertionError("a trim solve in the loop")
 
-    monkeypatch.setattr(mpc_mod, "target_trim", counting)
+    monkeypatch.setattr(reachability, "target_trim", counting)
 
     def ref(t):
         return (tr.theta + math.radians(2.0) * math.sin(2 * math.pi * t), tr.v0)
 
     res = simulate_closed_loop(cplant, ctrl, 1.0, dt=DT, trim=tr, reference=ref)
     assert calls == [] and res.fallbacks == 0
-    assert len(ctrl._online_cache) >= 20                # many distinct references
+    assert len(ctrl.targets.online_cache) >= 20         # many distinct references
     # the interpolated target is the exact trim
     x_ref, u_ref, reached, sat = ctrl.table.lookup((exact.theta, tr.v0))
     assert not sat
