@@ -109,7 +109,7 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
     """Build ``open``, ``lqr`` or ``mpc`` for ``loop``.
 
     The feedback controllers refuse an actuator box that excludes the trim
-    input (:class:`~samara_ctrl.controllers.mpc.ActuatorRangeError`).
+    input (:class:`~samara_ctrl.controllers.ActuatorRangeError`).
 
     Parameters
     ----------
@@ -124,7 +124,7 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
     dt : float, optional
         Sample time (s).
     solver : str, optional
-        MPC solver (see :data:`samara_ctrl.controllers.mpc.SOLVERS`); only
+        MPC solver (see :data:`samara_ctrl.controllers.SOLVERS`); only
         for ``kind="mpc"``.
 
     Returns
@@ -135,13 +135,13 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
     if kind == "open":
         return OpenLoop(cplant, trim)
     if kind in ("lqr", "mpc"):
-        from samara_ctrl.controllers.mpc import check_actuator_range
+        from samara_ctrl.controllers import check_actuator_range
         check_actuator_range(cplant, trim)
     if kind == "lqr":
         from samara_ctrl.controllers import design_lqr
         return design_lqr(cplant, loop, dt=dt, trim=trim)
     if kind == "mpc":
-        from samara_ctrl.controllers.mpc import MPCController
+        from samara_ctrl.controllers import MPCController
         kw = {} if solver is None else {"solver": solver}
         return MPCController(cplant, loop, dt=dt, trim=trim, **kw)
     raise InputError(f"unknown controller {kind!r}; use 'open', 'lqr' or 'mpc'")
