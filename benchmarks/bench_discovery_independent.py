@@ -55,12 +55,22 @@ def _uptime() -> str:
 
 
 def subset(cases, n):
-    """A stratified subset of ``n`` cases: round-robin over (form, noise kind) groups."""
+    """A stratified subset of ``n`` cases: round-robin over (form, noise kind) groups.
+
+    The groups are the white-noise cases of each form, the AR(1) ``none``
+    cases and the AR(1) cases with an effect.  Within a group the middle case (a middle effect size) comes first, then
+    the cases outward from it, so a small subset is not all at the detection
+    limit.
+    """
     if n is None or n >= len(cases):
         return list(cases)
-    groups = defaultdict(list)
+    groups = {("none", False): [], ("none", True): []}     # the 'none' groups first
     for c in cases:
-        groups[(c["form"], c["rho"] > 0)].append(c)
+        key = (c["form"], c["rho"] > 0) if c["form"] == "none" or c["rho"] == 0 else ("AR(1)", True)
+        groups.setdefault(key, []).append(c)
+    for key, g in groups.items():
+        mid = len(g) // 2
+        groups[key] = [g[i] for i in sorted(range(len(g)), key=lambda i: (abs(i - mid), i))]
     keys = list(groups)
     out, k = [], 0
     while len(out) < n:
@@ -233,7 +243,7 @@ def summarise(results, wall, up_before, up_after, n_all):
     w = max(len(f) for f in fams) + 1
     print(f"\n=== discovery on the independent generator: {len(results)} of {n_all} datasets"
           + (" (a SUBSET)" if len(results) < n_all else "") + " ===")
-    print(f"confusion matrix (rows true family, columns outcome):")
+    print("confusion matrix (rows true family, columns outcome):")
     short = {c: c[:10] for c in cols}
     print(" " * w + "".join(f"{short[c]:>11s}" for c in cols) + f"{'total':>7s}")
     for f in fams:
@@ -367,7 +377,8 @@ def _progress(r, k, n):
     tr = r["truth"]
     col = outcome_column(r)
     size = tr["size"]
-    size = "" if size is None else (f"{size:.4g}" if isinstance(size, float) else str(size))
+    size = ("" if size is None else "+".join(f"{v:.3g}" for v in size)
+            if isinstance(size, (list, tuple)) else f"{size:.4g}")
     print(f"[{k}/{n}] ds {tr['id']:3d} {tr['specimen']:9s} {tr['form']:18s} {size:>12s} "
           f"{100 * tr['noise']:.0f}% {tr['noise_kind']:14s} snr {tr['snr']:6.1f} -> {col:12s} "
           + (f"({r['elapsed']:.1f} s) " if r.get("elapsed") else "")

@@ -23,7 +23,12 @@ feathering, rad) and ``C_D0``.  Blade element at radius ``r`` in
     F_y = int dF_y, F_z = int dF_z, M_z = int r dF_y, M_y = -int r dF_z   (Eq. 9)
 
 The loads are integrated by the composite MIDPOINT rule on
-:data:`N_NODES` equal cells (the toolbox uses 12-node Gauss-Legendre).  The
+:data:`N_NODES` equal cells (the toolbox uses 12-node Gauss-Legendre).
+Without an effect, and with its copies of the toolbox's own forms (updraft,
+roll offset, added mass, ``k_lev``, quadratic seed drag), the trajectories
+from the paper's case-2 start agree with :func:`samara_ctrl.plant.simulate`
+to about 7e-6 of each channel's peak over 1.5 s (tested to 1e-4 in
+``tests/discovery/test_independent_generator.py``).  The
 rotational equations are the paper's Eq. 11 (with the yaw *acceleration*
 ``phi_ddot`` where the transcription prints ``phi_dot``), kept as the 2x2
 linear system in ``(theta_ddot, phi_ddot)`` and solved by Cramer's rule at
