@@ -61,6 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from samara_ctrl.errors import InputError, InputTypeError
+from samara_ctrl.flightdata.paper import experimental_rows, experimental_steady
 from samara_ctrl.plant import (CATALOGUE, SamaraParams, TrimError, TrimResult, specimen,
                                specimen_info, trim)
 from samara_ctrl.plant.effects import CALIBRATION
@@ -123,37 +124,6 @@ def steady_objective(model, experimental, weights=None) -> float:
     """
     r = relative_residuals(model, experimental)
     return float(np.sum(_weights(weights) * r**2))
-
-
-def experimental_steady(name) -> tuple[float, float, float]:
-    """Table 2 experimental ``(theta, phi_dot, v0)`` of a catalogue specimen, SI."""
-    t2 = specimen_info(name)["table2"]
-    return (math.radians(t2["theta_exp_deg"]), 2 * math.pi * t2["phi_dot_exp_rev_s"],
-            float(t2["v0_exp"]))
-
-
-def experimental_rows(names=None) -> list:
-    """Table 2's experimental steady states as steady rows for the discrepancy workflow.
-
-    Parameters
-    ----------
-    names : sequence of str, optional
-        Catalogue specimens (default all of :data:`samara_ctrl.plant.CATALOGUE`).
-
-    Returns
-    -------
-    list of Flight
-        One steady :class:`~samara_ctrl.flightdata.Flight` per specimen (SI
-        ``theta``, ``phi_dot``, ``v0``; ``source`` ``"table2:<name>"``), in
-        order; pass ``specimens=names`` to :meth:`Discovery.fit`.
-    """
-    from samara_ctrl.flightdata import Flight
-    rows = []
-    for name in (CATALOGUE if names is None else names):
-        theta, phi_dot, v0 = experimental_steady(name)
-        rows.append(Flight(t=None, channels={"theta": theta, "phi_dot": phi_dot, "v0": v0},
-                           source=f"table2:{name}"))
-    return rows
 
 
 def paper_steady(name, which: str = "table2") -> tuple[float, float, float]:
