@@ -19,13 +19,13 @@ derives:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from samara_ctrl.plant import DEFAULT_NODES, TrimResult, as_params, linearize, trim
+from samara_ctrl.results import JSONResult
 
 from .criteria import cd0_bounds, evaluate_criteria
 from .routh import routh_array
@@ -168,7 +168,7 @@ def rise_time(eigs: list) -> tuple:
 # the analysis object
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class StabilityAnalysis:
+class StabilityAnalysis(JSONResult):
     """The linearised stability analysis of one equilibrium.
 
     Build with :func:`analyse`.  ``to_dict()`` is the JSON form used by the
@@ -251,16 +251,6 @@ class StabilityAnalysis:
             "dominant_eigenvalue": self.dominant.to_dict(),
             "stable": self.stable,
         }
-
-    def to_json(self, **kw) -> str:
-        """:meth:`to_dict` as a JSON string.
-
-        Parameters
-        ----------
-        **kw
-            Passed to :func:`json.dumps` (e.g. ``indent``).
-        """
-        return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:
         lines = [f"Stability of {self.trim.specimen!r} at psi={self.trim.psi:.4g} rad, "

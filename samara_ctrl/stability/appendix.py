@@ -74,7 +74,6 @@ when the printed form's ``rel > ERRATUM_TOL = 1e-6``.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 
@@ -82,6 +81,7 @@ import numpy as np
 
 from samara_ctrl.plant import DEFAULT_NODES, TrimResult
 from samara_ctrl.errors import InputError, InputTypeError
+from samara_ctrl.results import JSONResult
 
 __all__ = [
     "ENTRIES", "ERRATA", "NOTES", "ZERO_FLOOR", "ERRATUM_TOL",
@@ -352,7 +352,7 @@ class EntryCheck:
 
 
 @dataclass(frozen=True)
-class AppendixCheck:
+class AppendixCheck(JSONResult):
     """The Appendix checked against AD at one trim.
 
     Attributes
@@ -394,16 +394,6 @@ class AppendixCheck:
             "max_rel_error_corrected": self.max_rel_error_corrected,
             "entries": [e.to_dict() for e in self.entries],
         }
-
-    def to_json(self, **kw) -> str:
-        """:meth:`to_dict` as a JSON string.
-
-        Parameters
-        ----------
-        **kw
-            Passed to :func:`json.dumps` (e.g. ``indent``).
-        """
-        return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:
         head = (f"Appendix A1-A12 vs exact AD Jacobian: {self.specimen!r} "
