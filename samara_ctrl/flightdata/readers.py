@@ -193,6 +193,21 @@ def _parse_cells(path, header, data):
     return values
 
 
+def _columns(path, header, hline, data, channels):
+    """``(cols, lines)``: the parsed columns by name and the line numbers of the rows.
+
+    Refuses a header without any of the measured ``channels`` and a table
+    without data rows.
+    """
+    if not any(h in channels for h in header):
+        raise FlightDataError(path, f"no measured channel: the header names only {header}; "
+                                    f"add at least one of {list(channels)}", hline)
+    if not data:
+        raise FlightDataError(path, "no data rows after the header", hline)
+    values = _parse_cells(path, header, data)
+    return {name: values[:, i] for i, name in enumerate(header)}, [n for n, _ in data]
+
+
 def _check_angles(path, cols, lines):
     for name in ("theta", "psi"):
         if name in cols:
@@ -321,14 +336,7 @@ def read_flight_csv(path) -> Flight:
     if "t" not in header:
         raise FlightDataError(path, "missing column 't' (time, s); a transient flight needs it "
                                     "(for steady data without time use read_steady_csv)", hline)
-    if not any(h in CHANNELS for h in header):
-        raise FlightDataError(path, f"no measured channel: the header names only {header}; "
-                                    f"add at least one of {list(CHANNELS)}", hline)
-    if not data:
-        raise FlightDataError(path, "no data rows after the header", hline)
-    values = _parse_cells(path, header, data)
-    lines = [n for n, _ in data]
-    cols = {name: values[:, i] for i, name in enumerate(header)}
+    cols, lines = _columns(path, header, hline, data, CHANNELS)
     t = cols["t"]
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
@@ -401,14 +409,7 @@ def read_steady_csv(path) -> list:
     path, header, hline, data = _read_table(path, "steady-data")
     allowed = STEADY_CHANNELS + INPUT_COLUMNS
     _check_header(path, header, hline, allowed, "steady")
-    if not any(h in STEADY_CHANNELS for h in header):
-        raise FlightDataError(path, f"no measured channel: the header names only {header}; "
-                                    f"add at least one of {list(STEADY_CHANNELS)}", hline)
-    if not data:
-        raise FlightDataError(path, "no data rows after the header", hline)
-    values = _parse_cells(path, header, data)
-    lines = [n for n, _ in data]
-    cols = {name: values[:, i] for i, name in enumerate(header)}
+    cols, lines = _columns(path, header, hline, data, STEADY_CHANNELS)
     _check_angles(path, cols, lines)
     if "phi_dot" in cols:
         top = float(np.max(np.abs(cols["phi_dot"])))
