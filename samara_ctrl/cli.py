@@ -138,13 +138,27 @@ def cmd_simulate(args):
                 wr.writerow([f"{resp.time[i]:.6g}"] + [f"{v:.10g}" for v in x[:4, i]])
         print(f"  wrote {args.csv}")
     if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        from samara_ctrl.plots import plot_transient
-        fig = plot_transient(resp, labels=["simulation"], trim=tr,
-                             title=f"{p.name}: transient from x0={args.x0 or 'rest'}")
-        save_figure(fig, outs["--plot"], dpi=120)
-        print(f"  wrote {args.plot}")
+        def figure():
+            from samara_ctrl.plots import plot_transient
+            return plot_transient(resp, labels=["simulation"], trim=tr,
+                                  title=f"{p.name}: transient from x0={args.x0 or 'rest'}")
+        _save_plot(figure, outs["--plot"], args.plot, 120)
+
+
+def _write_json(obj, shown, outs):
+    """Write ``obj`` as JSON to the checked ``--json`` output, if ``shown`` names one, and say so."""
+    if shown:
+        with atomic_write(outs["--json"]) as fh:
+            json.dump(obj, fh, indent=1)
+        print(f"  wrote {shown}")
+
+
+def _save_plot(make_figure, path, shown, dpi):
+    """Draw ``make_figure()`` off-screen (Agg), save it to ``path`` and say so."""
+    import matplotlib
+    matplotlib.use("Agg")
+    save_figure(make_figure(), path, dpi=dpi)
+    print(f"  wrote {shown}")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -191,10 +205,7 @@ def cmd_closed_loop(args):
     s = m["solve_time_ms"]
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
           f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms")
-    if args.json:
-        with atomic_write(outs["--json"]) as fh:
-            json.dump(m, fh, indent=1)
-        print(f"  wrote {args.json}")
+    _write_json(m, args.json, outs)
     if args.csv:
         r = res.response
         with atomic_write(outs["--csv"], newline="") as fh:
@@ -205,18 +216,16 @@ def cmd_closed_loop(args):
                             + [f"{v:.10g}" for v in r.inputs[:, i]])
         print(f"  wrote {args.csv}")
     if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        from samara_ctrl.controllers import controlled_plant
-        from samara_ctrl.plots import plot_closed_loop
-        runs = [(m["controller"], res)]
-        if "open_loop" in out:
-            runs.append(("open loop", out["open_loop"]))
-        fig = plot_closed_loop(runs, controlled_plant(args.specimen),
-                               title=f"{m['specimen']}: {m['scenario']}, {m['controller']} "
-                                     f"(loop {m['loop']}) - {verdict}")
-        save_figure(fig, outs["--plot"], dpi=100)
-        print(f"  wrote {args.plot}")
+        def figure():
+            from samara_ctrl.controllers import controlled_plant
+            from samara_ctrl.plots import plot_closed_loop
+            runs = [(m["controller"], res)]
+            if "open_loop" in out:
+                runs.append(("open loop", out["open_loop"]))
+            return plot_closed_loop(runs, controlled_plant(args.specimen),
+                                    title=f"{m['specimen']}: {m['scenario']}, {m['controller']} "
+                                          f"(loop {m['loop']}) - {verdict}")
+        _save_plot(figure, outs["--plot"], args.plot, 100)
 
 
 def _sigma(text):
@@ -262,20 +271,11 @@ def cmd_discover(args):
     loc = r["localisation"]
     print(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
           f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
-    if args.json:
-        with atomic_write(outs["--json"]) as fh:
-            json.dump(r, fh, indent=1)
-        print(f"  wrote {args.json}")
+    _write_json(r, args.json, outs)
     if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        save_figure(d.plot(), outs["--plot"], dpi=100)
-        print(f"  wrote {args.plot}")
+        _save_plot(d.plot, outs["--plot"], args.plot, 100)
     if args.plot_residuals:
-        import matplotlib
-        matplotlib.use("Agg")
-        save_figure(d.plot_localisation(), outs["--plot-residuals"], dpi=100)
-        print(f"  wrote {args.plot_residuals}")
+        _save_plot(d.plot_localisation, outs["--plot-residuals"], args.plot_residuals, 100)
 
 
 def _force(sp):
