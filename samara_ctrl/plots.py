@@ -10,6 +10,15 @@ import numpy as np
 __all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep", "plot_closed_loop"]
 
 
+def _figure(fig, nrows, ncols, figsize, sharex=False):
+    """``(fig, axes)``: ``fig`` (default a new ``nrows x ncols`` figure) and its axes, flat."""
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig, _ = plt.subplots(nrows, ncols, figsize=figsize, sharex=sharex)
+    return fig, np.asarray(fig.axes).ravel()
+
+
 def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
     """Plot theta, theta_dot, phi_dot and v0 in four panels (the paper's Figs. 7-8).
 
@@ -30,11 +39,7 @@ def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
     -------
     matplotlib.figure.Figure
     """
-    if fig is None:
-        import matplotlib.pyplot as plt
-
-        fig, _ = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    axes = np.asarray(fig.axes).ravel()
+    fig, axes = _figure(fig, 2, 2, (10, 7), sharex=True)
     if not isinstance(responses, (list, tuple)):
         responses = [responses]
     labels = labels or [None] * len(responses)
@@ -80,12 +85,8 @@ def plot_eigen_sweep(sweep, fig=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     k = len(sweep.parameters)
-    if fig is None:
-        fig, _ = plt.subplots(2, (k + 1) // 2, figsize=(11, 8.5))
-    axes = np.asarray(fig.axes).ravel()
+    fig, axes = _figure(fig, 2, (k + 1) // 2, (11, 8.5))
     styles = {"A": ("o", "k", r"$A_e$", 9), "A_star": ("x", "tab:blue", r"$A_e^*$", 22),
               "A_bar": ("+", "tab:red", r"$\bar A_e$", 28)}
     for i, (ax, name) in enumerate(zip(axes, sweep.parameters)):
@@ -134,11 +135,7 @@ def plot_eigen_sweep(sweep, fig=None):
 
 def plot_psi_sweep(sweep, fig=None):
     """Figs. 5-6: steady yaw rate, pitch, vertical velocity and tip-speed ratio over psi."""
-    import matplotlib.pyplot as plt
-
-    if fig is None:
-        fig, _ = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    axes = np.asarray(fig.axes).ravel()
+    fig, axes = _figure(fig, 2, 2, (10, 7), sharex=True)
     psi = np.degrees(sweep.psi)
     data = [(sweep.phi_dot / (2 * math.pi), r"steady yaw rate $\dot\phi$ (rev/s)", "(5a)"),
             (np.degrees(sweep.theta), r"steady pitch $\theta$ (deg)", "(5b)"),
@@ -173,11 +170,7 @@ def plot_closed_loop(runs, cplant=None, title=None, fig=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
-    if fig is None:
-        fig, _ = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    ax = np.asarray(fig.axes).ravel()
+    fig, ax = _figure(fig, 2, 3, (13, 7), sharex=True)
     for k, (label, res) in enumerate(runs):
         r = res.response
         t, x, u = r.time, r.states, r.inputs
