@@ -45,6 +45,7 @@ from pathlib import Path
 import casadi as ca
 
 from samara_ctrl.errors import InputError, SamaraError
+from samara_ctrl.output_files import sha256_file as _sha256_file
 
 try:                                   # POSIX only; without it builds are still atomic
     import fcntl
@@ -168,14 +169,6 @@ def artefact_key(source: str, cc: list, cflags: list) -> str:
     parts = [f"record-v{_RECORD_VERSION}", source, json.dumps(cc), json.dumps(cflags),
              ca.__version__, sys.platform, platform.machine()]
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
-
-
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _verify(lib: Path, rec: Path, key: str):

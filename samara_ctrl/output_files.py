@@ -29,7 +29,7 @@ from pathlib import Path
 from samara_ctrl.errors import SamaraError
 
 __all__ = ["OutputFileError", "check_outputs", "atomic_write", "atomic_write_text",
-           "save_figure", "Manifest", "MANIFEST_NAME"]
+           "save_figure", "sha256_file", "Manifest", "MANIFEST_NAME"]
 
 #: File name of the manifest an owned output folder carries.
 MANIFEST_NAME = ".samara-ctrl-manifest.json"
@@ -181,10 +181,25 @@ def save_figure(fig, path, **savefig_kw) -> Path:
     return path
 
 
-def _sha256(path: Path) -> str:
+def sha256_file(path) -> str:
+    """The SHA-256 (hex) of a file's bytes, read in blocks.
+
+    The one file hasher of samara-ctrl: the output manifests and the
+    compiled-code cache (:mod:`samara_ctrl.controllers.codegen`) use it.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 16), b""):
+        for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
 
@@ -229,7 +244,7 @@ class Manifest:
         if digest is None or not p.is_file() or p.is_symlink():
             return False
         try:
-            return _sha256(p) == digest
+            return sha256_file(p) == digest
         except OSError:
             return False
 
@@ -293,6 +308,6 @@ class Manifest:
         """
         for p in paths:
             p = Path(p)
-            self.files[p.name] = _sha256(p)
+            self.files[p.name] = sha256_file(p)
         atomic_write_text(self.path, json.dumps({"tool": self.tool, "files": self.files},
                                                 indent=1, sort_keys=True))
