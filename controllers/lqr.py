@@ -30,13 +30,18 @@ import numpy as np
 
 from .actuators import CL_STATES
 from .loops import _CHANNELS, _IN_NAMES, _OUT_NAMES, DEFAULT_SCALES, box_limits, channels  # noqa: F401
-from .reachability import target_trim
+from .reachability import ReferenceTargets, _Targeting
 
 __all__ = ["LQRController", "design_lqr", "loop_margins", "DEFAULT_SCALES"]
 
 
+def _no_weight(x_ref, u_ref):
+    """The LQR has no terminal weight: the ``P`` of its targets is None."""
+    return None
+
+
 @dataclass
-class LQRController:
+class LQRController(_Targeting):
     """A discrete LQR (state feedback + integral action) for one loop.
 
     Call it as ``u = ctrl(t, x, ref)`` (the sampled-data simulator's
@@ -67,8 +72,9 @@ class LQRController:
         Integrator states.
     fallbacks : int
         Always 0 (the protocol of the MPC).
-    _ref_cache : dict
-        Targets by reference (private).
+    targets : ReferenceTargets
+        The steady-state target of each reference, solved once (built on
+        construction; no terminal weight).
     """
 
     loop: str
@@ -85,10 +91,12 @@ class LQRController:
     name: str = ""
     z: np.ndarray = field(default=None, repr=False)
     fallbacks: int = 0
-    _ref_cache: dict = field(default_factory=dict, repr=False)
+    targets: object = field(default=None, repr=False)
 
     def __post_init__(self):
         self.name = self.name or f"lqr-{self.loop}"
+        if self.targets is None:
+            self.targets = ReferenceTargets(self.cplant, self.loop, self.trim, None, _no_weight)
         self.reset()
 
     def reset(self):
@@ -96,29 +104,6 @@ class LQRController:
         self.z = np.zeros(len(self.outputs))
 
     # -- reference handling ------------------------------------------------
-    def target(self, ref) -> tuple:
-        """``(x_ref, u_ref)`` of the controlled plant for ``ref = (theta_ref, v0_ref)``.
-
-        Parameters
-        ----------
-        ref : (float, float)
-            ``(theta_ref (rad), v0_ref (m/s))``.
-
-        Returns
-        -------
-        (ndarray, ndarray)
-
-        Raises
-        ------
-        UnreachableReference
-            If the actuator limits cannot hold the reference in steady state.
-        """
-        key = tuple(np.round(np.asarray(ref, dtype=float), 12))
-        if key not in self._ref_cache:
-            tr = target_trim(self.cplant, self.loop, self.trim, key)
-            self._ref_cache[key] = self.cplant.equilibrium(tr)
-        return self._ref_cache[key]
-
     def __call__(self, t, x, ref):
         x_ref, u_ref = self.target(ref)
         full = np.concatenate([np.asarray(x, dtype=float) - x_ref, self.z])

@@ -71,7 +71,7 @@ from .mpc_solver import BOX_INSET, MOVE_TOL, StepFailure
 from .ocp import (DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem,  # noqa: F401
                   SolverSettings, build_solver, resolve_trim, split_options)
 from .prediction import compiled_stage_function, stage_function  # noqa: F401
-from .reachability import ReachableTable, ReferenceTargets
+from .reachability import ReachableTable, ReferenceTargets, _Targeting
 
 __all__ = ["MPCController", "MPCProblem", "SolverSettings", "build_solver",
            "DEFAULT_MPC_SCALES", "MIMO_SCALES", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS",
@@ -102,7 +102,7 @@ def _delegate(owner: str, attr: str) -> property:
                     doc=f"``{owner}.{attr}`` (read-only).")
 
 
-class MPCController:
+class MPCController(_Targeting):
     """Nonlinear MPC for one loop of the controlled plant: the runtime.
 
     Same protocol as :class:`~samara_ctrl.controllers.lqr.LQRController`:
@@ -208,25 +208,6 @@ class MPCController:
     # ------------------------------------------------------------------
     # references and terminal cost
     # ------------------------------------------------------------------
-    def target(self, ref) -> tuple:
-        """``(x_ref, u_ref)`` of the controlled plant for ``ref = (theta_ref, v0_ref)``.
-
-        Parameters
-        ----------
-        ref : (float, float)
-            ``(theta_ref (rad), v0_ref (m/s))``.
-
-        Returns
-        -------
-        (ndarray, ndarray)
-
-        Raises
-        ------
-        UnreachableReference
-            If the actuator limits cannot hold the reference in steady state.
-        """
-        return self.targets.exact(ref)[:2]
-
     def prepare(self, reference, t_end: float) -> list:
         """Compute the targets of ``reference(t)`` at every sample of ``[0, t_end)``.
 
@@ -452,7 +433,7 @@ class MPCController:
             if nz:
                 self._lqr.z = self.z.copy()       # one integrator state for both laws
             # the same (possibly saturated) target: no trim solve, no UnreachableReference
-            self._lqr._ref_cache[self.targets.key(ref)] = (x_ref, u_ref)
+            self._lqr.targets.exact_cache[self.targets.key(ref)] = (x_ref, u_ref, None)
             u = np.asarray(self._lqr(t, x, ref), dtype=float)
             if nz:
                 self.z = np.asarray(self._lqr.z, dtype=float).copy()

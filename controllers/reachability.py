@@ -471,3 +471,26 @@ class ReferenceTargets:
             self.online_cache[key] = entry
         self.last = self.online_cache[key]
         return self.last
+
+
+class _Targeting:
+    """Mixin of a controller: :meth:`target` from its :class:`ReferenceTargets` (``targets``)."""
+
+    def target(self, ref) -> tuple:
+        """``(x_ref, u_ref)`` of the controlled plant for ``ref = (theta_ref, v0_ref)``.
+
+        Parameters
+        ----------
+        ref : (float, float)
+            ``(theta_ref (rad), v0_ref (m/s))``.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+
+        Raises
+        ------
+        UnreachableReference
+            If the actuator limits cannot hold the reference in steady state.
+        """
+        return self.targets.exact(ref)[:2]
