@@ -42,7 +42,6 @@ here.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import dataclass, field
 
@@ -53,6 +52,7 @@ from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, get_model, parall
 from .params import SamaraParams
 from .specimens import as_params
 from samara_ctrl._checks import real
+from samara_ctrl.results import JSONResult
 from samara_ctrl.errors import InputError, InputTypeError, SolverError
 
 __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
@@ -132,7 +132,7 @@ def scaled_residual(xdot: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarra
 
 
 @dataclass(frozen=True)
-class TrimResult:
+class TrimResult(JSONResult):
     """A verified steady autorotation.
 
     Attributes
@@ -198,16 +198,6 @@ class TrimResult:
             "cd0": self.cd0, "w": self.w,
             "residual": float(self.residual), "method": self.method,
         }
-
-    def to_json(self, **kw) -> str:
-        """The :meth:`to_dict` view as JSON text.
-
-        Parameters
-        ----------
-        **kw
-            Passed to :func:`json.dumps` (e.g. ``indent=2``).
-        """
-        return json.dumps(self.to_dict(), **kw)
 
     def __str__(self) -> str:
         return (f"Trim of {self.specimen!r} at psi={math.degrees(self.psi):.3f} deg, "

@@ -13,13 +13,14 @@ import difflib
 import math
 import re
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from .model import PARAM_DEFAULTS, PARAM_NAMES
 from samara_ctrl.errors import SamaraError
+from samara_ctrl.results import JSONResult
 
 __all__ = ["SamaraParams", "SpecimenError", "load_specimen_toml", "SPECIMEN_KEYS"]
 
@@ -73,7 +74,7 @@ SPECIMEN_KEYS = {
 
 
 @dataclass(frozen=True)
-class SamaraParams:
+class SamaraParams(JSONResult):
     """Physical parameters of one samara (SI units).
 
     Parameters
@@ -136,7 +137,7 @@ class SamaraParams:
     psi0: float = PARAM_DEFAULTS["psi0"]
     cds: float = PARAM_DEFAULTS["cds"]
     m_a: float = PARAM_DEFAULTS["m_a"]
-    source: str = field(default="", compare=False)
+    source: str = field(default="", compare=False, metadata={"json": False})
 
     def __post_init__(self):
         # a file's errors start with the file; the API's with the specimen name
@@ -225,12 +226,6 @@ class SamaraParams:
             raise SpecimenError(f"specimen {self.name!r}: unknown parameter(s) {unknown}{hints}; "
                                 f"the parameters are {names}")
         return replace(self, **{"source": "", **changes})
-
-    def to_dict(self) -> dict:
-        """Plain dict of every field (JSON-serialisable)."""
-        d = asdict(self)
-        d.pop("source", None)
-        return d
 
     @classmethod
     def from_params(cls, base: "SamaraParams", params: dict | None) -> "SamaraParams":

@@ -312,7 +312,7 @@ def corrected_entries(tr: TrimResult, n_nodes: int = DEFAULT_NODES) -> dict:
 # the check
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class EntryCheck:
+class EntryCheck(JSONResult):
     """One Appendix entry compared with AD.
 
     Attributes
@@ -339,17 +339,6 @@ class EntryCheck:
     rel_error_corrected: float
     is_erratum: bool
     note: str
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict."""
-        return {
-            "name": self.name, "printed": self.printed, "corrected": self.corrected,
-            "ad": self.ad, "scale": self.scale,
-            "rel_error_printed": self.rel_error_printed,
-            "rel_error_corrected": self.rel_error_corrected,
-            "is_erratum": bool(self.is_erratum), "note": self.note,
-        }
-
 
 @dataclass(frozen=True)
 class AppendixCheck(JSONResult):

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from samara_ctrl.results import JSONResult
 
 __all__ = ["Criterion", "evaluate_criteria", "cd0_bounds",
            "cd0_bound_eq26", "cd0_bound_eq42", "cd0_bound_eq44"]
@@ -99,7 +100,7 @@ def cd0_bound_eq44(lam: float, rf_frac: float = 0.9) -> float:
 # criteria
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class Criterion:
+class Criterion(JSONResult):
     """One stability criterion as a signed margin.
 
     Attributes
@@ -130,12 +131,6 @@ class Criterion:
         scale = abs(scale) if scale else 1.0
         return cls(name, equation, statement, bool(margin > 0), float(margin),
                    float(margin / scale))
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict."""
-        return {"name": self.name, "equation": self.equation, "statement": self.statement,
-                "holds": self.holds, "margin": self.margin, "relative": self.relative}
-
 
 def _stations(params, n_nodes: int) -> np.ndarray:
     """Gauss-Legendre blade stations ``chi = r / R`` on ``[r0, rf]``."""

@@ -59,6 +59,7 @@ import numpy as np
 
 from ._routh_run import _consistent, _fmt, _plural, _poly_str, _root_bounds, _run
 from samara_ctrl.errors import InputError
+from samara_ctrl.results import JSONResult
 
 __all__ = ["RouthResult", "routh_array"]
 
@@ -72,7 +73,7 @@ DEFAULT_EPS = 1e-6
 # result
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class RouthResult:
+class RouthResult(JSONResult):
     """The Routh array of a real polynomial and what it says about stability.
 
     Attributes
@@ -157,37 +158,14 @@ class RouthResult:
         n = self.degree
         return [f"s^{n - i}" for i in range(n + 1)]
 
-    def to_dict(self) -> dict:
-        """A JSON-ready dictionary (plain floats, ints, bools, strings and lists).
+    def _extra_dict(self) -> dict:
+        """The row labels (``s^n`` ... ``s^0``) beside the fields.
 
-        An entry that overflows the range of floats (only for coefficients
-        spanning hundreds of orders of magnitude) is given as ``None``.
+        Entries that overflow the range of floats (only for coefficients
+        spanning hundreds of orders of magnitude) are given as ``None`` by
+        the JSON converter.
         """
-        def num(v):
-            v = float(v)
-            return v if math.isfinite(v) else None
-
-        return {
-            "coeffs": [float(c) for c in self.coeffs],
-            "row_labels": self.row_labels,
-            "table": [[num(v) for v in row] for row in self.table],
-            "first_column": [num(v) for v in self.first_column],
-            "signs": [int(s) for s in self.signs],
-            "sign_changes": int(self.sign_changes),
-            "n_rhp": int(self.n_rhp),
-            "n_imag_axis": int(self.n_imag_axis),
-            "n_lhp": int(self.n_lhp),
-            "stable": bool(self.stable),
-            "marginal": bool(self.marginal),
-            "verdict": self.verdict,
-            "special_cases": list(self.special_cases),
-            "notes": list(self.notes),
-            "aux_polynomial": (None if self.aux_polynomial is None
-                               else [num(c) for c in self.aux_polynomial]),
-            "min_first_column_margin": float(self.min_first_column_margin),
-            "eps": float(self.eps),
-            "row_flags": list(self.row_flags),
-        }
+        return {"row_labels": self.row_labels}
 
     def __str__(self) -> str:
         labels = self.row_labels
