@@ -262,7 +262,8 @@ def cmd_discover(args):
                        "its samples")
     d = Discovery(args.specimen, progress=not args.quiet).fit(flights, sigma=args.sigma)
     r = d.report()
-    print(f"effect: {r['effect']} ({r['verdict']})")
+    print(f"verdict: {r['verdict']}; effect: {r['effect']}")
+    print(f"  {r['verdict_text']}")
     for k, v in r["parameters"].items():
         sd = v["stderr"]
         print(f"  {k} = {v['estimate']:.6g}" + (f" +- {sd:.2g}" if sd is not None else ""))

@@ -17,7 +17,14 @@ specimens), and
    reports ``none`` unless a candidate wins on both by the stated margins
    (:data:`SELECTION_RULE`); qualifying candidates that the data cannot
    separate are reported together;
-5. returns the **augmented plant** parameters with the effect's estimate,
+5. models the **noise** per channel (white or AR(1), from the selected
+   model's residual; :mod:`~samara_ctrl.discovery.noise`) and scores
+   chi2 and BIC on the prewhitened residual;
+6. tests the **adequacy** of the selected model's held-out residual (chi2/N
+   and whiteness per channel and phase): the verdict is ``explained``,
+   ``partially explained`` or ``unexplained``, and an effect is named only
+   when its model is adequate (:mod:`~samara_ctrl.discovery.adequacy`);
+7. returns the **augmented plant** parameters with the effect's estimate,
    its standard error and its correlation with ``f`` and ``C_D0``, and the
    held-out **gap** (normalised RMS per channel) before and after.
 
@@ -39,6 +46,10 @@ module                 what it holds
                        sensitivities (:func:`~samara_ctrl.plant.simulation.sensitivity_integrator`)
 ``equilibria``         :class:`SteadyRows`: trim predictions, implicit-function
                        sensitivities and the one steady least-squares fit
+``prepared``           a flight's channels, noise levels and release state for the fits
+``noise``              the noise model: second-difference sigma, AR(1) rho, prewhitening
+``adequacy``           chi2/N and whiteness of the held-out residual; the three verdicts
+``threads``            one BLAS thread around the fits (optional ``threadpoolctl``)
 ``steady``             :class:`SteadyProblem` (a :class:`SteadyRows`): the interface
 ``calibration``        the paper's Table 1 / Table 4 refit (:func:`fit_steady`), on
                        :class:`SteadyRows` (formerly ``samara_ctrl.fitting``)
@@ -56,6 +67,7 @@ from .equilibria import STEADY_CHANNELS, SteadyRows
 from .estimator import Discovery
 from .problem import DiscoveryError, Problem
 from .results import DiscoveryResult, FitResult
+from .adequacy import ADEQUACY_RULE, VERDICTS
 from .selection import SELECTION_RULE
 from .splitters import (MAX_STEADY_FOLDS, LeaveOneFlightOut, LeaveOneRowOut,
                         LeaveOneSpecimenOut, TimeSplit)
@@ -63,6 +75,7 @@ from .steady import SteadyProblem
 from .transient import TransientProblem, noise_estimate
 
 __all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE", "AT_BOUND_TOL",
+           "ADEQUACY_RULE", "VERDICTS",
            "MAX_STEADY_FOLDS", "SteadyProblem", "STEADY_CHANNELS", "SteadyRows",
            "TransientProblem", "Problem", "DiscoveryError", "FitResult", "DiscoveryResult",
            "LeaveOneFlightOut", "TimeSplit", "LeaveOneRowOut", "LeaveOneSpecimenOut",

@@ -18,7 +18,10 @@ from samara_ctrl.plant.effects import EFFECTS
 from .candidates import CANDIDATES, check_candidates
 from .problem import DiscoveryError
 from .results import DiscoveryResult
+from .adequacy import ADEQUACY_RULE, judge, steady_adequacy, transient_adequacy
+from .noise import is_white
 from .selection import SELECTION_RULE, at_bound_caution, compare_to_baseline, select
+from .threads import single_blas_thread
 
 __all__ = ["Discovery"]
 
@@ -43,7 +46,18 @@ class Discovery:
         Selected effect, or ``"none"`` (after :meth:`fit`, like every
         attribute ending in ``_``).
     verdict_ : str
-        The selection in words.
+        ``"explained"``, ``"partially explained"`` or ``"unexplained"``
+        (:mod:`~samara_ctrl.discovery.adequacy`).
+    verdict_text_ : str
+        The verdict in words: what the selection and the adequacy test saw.
+    selected_ : str
+        The selection rule's choice (named as ``effect_`` only if adequate).
+    hypothesis_ : str or None
+        The best candidate when the verdict is not ``explained``.
+    adequacy_ : dict
+        The adequacy test of the selected model's held-out residual.
+    noise_model_ : dict or None
+        Flights: per channel ``sigma`` and ``rho`` (AR(1)); None for steady rows.
     indistinguishable_ : list of str
         Qualifying candidates the data cannot tell apart from ``effect_``.
     baseline_ : FitResult
@@ -167,6 +181,15 @@ class Discovery:
             (:func:`samara_ctrl.flightdata.check_flights`).
         """
         t0 = time.perf_counter()
+        # one BLAS thread: the fits' small SVDs are slower with threads on few cores
+        with single_blas_thread():
+            self._fit(flights, specimens, sigma)
+        self.elapsed_ = time.perf_counter() - t0
+        self.result_ = self._result()
+        self._log(f"selected: {self.effect_} ({self.verdict_text_}); {self.elapsed_:.1f} s")
+        return self
+
+    def _fit(self, flights, specimens, sigma):
         prob = self._problem(flights, specimens, sigma)
         fits, scores = {}, {}
         for name in self.candidate_names:
@@ -183,13 +206,19 @@ class Discovery:
                       f"{scores[name]['holdout_chi2']:{what[3]}{what[2]}}  "
                       f"({time.perf_counter() - tc:.1f} s)")
         compare_to_baseline(scores)
-        sel = select(scores)
-        self.problem_ = prob
-        self.effect_, self.indistinguishable_ = sel.effect, sel.indistinguishable
+        sel, self.noise_model_ = self._noise(prob, fits, scores)
+        self.adequacy_ = (transient_adequacy(prob, sel.effect, self.noise_model_)
+                          if prob.kind == "transient" else steady_adequacy(prob, sel.effect))
+        j = judge(sel, self.adequacy_, scores)
+        self.problem_, self.selected_, self.hypothesis_ = prob, sel.effect, j["hypothesis"]
+        self.effect_ = j["effect"]
+        self.indistinguishable_ = sel.indistinguishable if self.effect_ != "none" else []
         self.baseline_, self.candidates_, self.scores_ = fits["none"], fits, scores
         self.final_ = fits[self.effect_]
         self.at_bound_ = list(self.final_.at_bound)
-        self.verdict_ = sel.verdict + at_bound_caution(self.at_bound_)
+        self.verdict_ = j["verdict"]
+        self.verdict_text_ = j["text"] + at_bound_caution(self.at_bound_)
+        self.adequacy_["where"] = j["where"]
         self.gap_before_ = scores["none"]["gap"]
         self.gap_after_ = scores[self.effect_]["gap"]
         self.holdout_ = prob.holdout
@@ -202,10 +231,40 @@ class Discovery:
         self.updraft_ = self.inputs_["w"]
         if prob.kind == "steady":
             self.heldout_relative_errors_ = prob.heldout_relative
-        self.elapsed_ = time.perf_counter() - t0
-        self.result_ = self._result()
-        self._log(f"selected: {self.effect_} ({self.verdict_}); {self.elapsed_:.1f} s")
-        return self
+
+    def _noise(self, prob, fits, scores):
+        """Select with the noise model of the selected model's residual, until it is stable.
+
+        The noise model comes from the residual of the model the rule selects
+        (the baseline unless an effect wins): a baseline residual that holds an
+        effect is smooth and would pass for strongly coloured noise.  Scores
+        are rescored (whitened) and the rule applied again while the selection
+        changes; white noise leaves every score as it was.
+        """
+        raw = {n: (scores[n]["bic"], scores[n]["holdout_chi2"]) for n in fits}
+
+        def rescored(name):
+            model = prob.noise_model(fits[name])
+            if model is not None:
+                for n, (b, h) in raw.items():
+                    scores[n]["bic"], scores[n]["holdout_chi2"] = b, h
+                if not is_white(model):
+                    prob.rescore(fits, scores, model)
+                compare_to_baseline(scores)
+            return model
+
+        sel, tried = select(scores), []
+        while sel.effect not in tried:
+            tried.append(sel.effect)
+            model = rescored(sel.effect)
+            if model is None:
+                return sel, model
+            sel = select(scores)
+        if sel.effect != tried[-1]:           # a cycle: score under the chosen model's noise
+            model = rescored(sel.effect)
+        self._log(f"noise model from the {sel.effect} residual: "
+                  + ", ".join(f"{c} rho {m['rho']:.2f}" for c, m in model.items()))
+        return sel, model
 
     def required_effect(self, rows, specimens=None):
         """Per specimen, the size of each candidate that would explain its steady rows.
@@ -254,8 +313,12 @@ class Discovery:
                   **({"identifiable": False, "note": s["note"]}
                      if s.get("identifiable") is False else {})}
                  for n, s in self.scores_.items()]
+        noise = self.noise_model_ or {c: {"sigma": v, "rho": None} for c, v in
+                                      self.noise_floor_.items() if c not in ("all", "note")}
         return DiscoveryResult(
-            effect=self.effect_, verdict=self.verdict_,
+            effect=self.effect_, verdict=self.verdict_, verdict_text=self.verdict_text_,
+            hypothesis=self.hypothesis_, selected=self.selected_, adequacy=self.adequacy_,
+            adequacy_rule=ADEQUACY_RULE, noise_model=noise,
             indistinguishable_from=self.indistinguishable_, at_bound=self.at_bound_,
             parameters=params, effect_parameter=CANDIDATES[self.effect_],
             correlation=fr.correlation, gap_before=self.gap_before_, gap_after=self.gap_after_,
@@ -268,7 +331,8 @@ class Discovery:
     def report(self) -> dict:
         """JSON-ready summary: :attr:`result_` as a dict.
 
-        Keys ``effect``, ``verdict``, ``at_bound``, ``parameters``,
+        Keys ``effect``, ``verdict`` (one of the three verdicts), ``verdict_text``,
+        ``adequacy``, ``noise_model``, ``hypothesis``, ``at_bound``, ``parameters``,
         ``gap_before``, ``gap_after``, ``candidates``, ``localisation`` and
         more (the fields of :class:`DiscoveryResult`).  ``at_bound`` lists
         the selected fit's parameters at a bound of the search range

@@ -192,6 +192,22 @@ class Problem(ABC):
         return {"identifiable": False, "bic": None, "holdout_chi2": None, "gap": None,
                 "parameters": None, "note": f"{name} does not move the predictions"}
 
+    def noise_model(self, fit):
+        """The noise model from ``fit``'s residual, or None (not a time series).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fitted model (the one the selection chose).
+
+        Returns
+        -------
+        dict or None
+            ``{channel: {"sigma", "rho", ...}}`` (see
+            :func:`~samara_ctrl.discovery.noise.ar1_noise_model`).
+        """
+        return None
+
     @abstractmethod
     def truth_gap(self, scores: dict, effect: str):
         """``{"before", "after"}`` held-out gaps against the clean signal, or None.

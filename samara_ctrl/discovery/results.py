@@ -73,7 +73,20 @@ class DiscoveryResult(JSONResult):
     effect : str
         Selected effect, or ``"none"``.
     verdict : str
-        The outcome in words.
+        ``"explained"``, ``"partially explained"`` or ``"unexplained"``.
+    verdict_text : str
+        The outcome in words (what the selection and the adequacy test saw).
+    hypothesis : str or None
+        The best candidate when it is not named (the verdict is not ``explained``).
+    selected : str
+        The selection rule's choice before the adequacy test.
+    adequacy : dict
+        chi2/N of the held-out residual (whitened), its threshold, whiteness
+        and the same by channel (and phase); ``where`` structure remains.
+    adequacy_rule : dict
+        The adequacy test's settings.
+    noise_model : dict
+        Per channel ``{"sigma", "rho"}`` (AR(1); ``rho`` None for steady rows).
     indistinguishable_from : list of str
         Qualifying candidates the data cannot tell apart from ``effect``.
     at_bound : list of dict
@@ -109,6 +122,12 @@ class DiscoveryResult(JSONResult):
 
     effect: str
     verdict: str
+    verdict_text: str
+    hypothesis: object
+    selected: str
+    adequacy: dict
+    adequacy_rule: dict
+    noise_model: dict
     indistinguishable_from: list
     at_bound: list
     parameters: dict

@@ -145,7 +145,7 @@ def _verdict(ok, weak, same, rule):
         return msg
     if weak:
         return (f"no effect confirmed; {', '.join(weak)} improve(s) the fit a little but not "
-                f"by the stated margins (too weak to confirm against the noise)")
+                f"by the stated margins")
     return "no effect: no candidate improves on the recalibrated baseline"
 
 

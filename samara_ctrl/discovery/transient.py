@@ -16,8 +16,6 @@ refitted with the globals fixed), or the last 40 % of a single flight
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -26,7 +24,9 @@ from samara_ctrl.plant.effects import EFFECTS
 from samara_ctrl.plant.simulation import sensitivity_integrator
 
 from .candidates import bound_hits, fitted_symbols, search_bounds, tunable
-from .problem import DiscoveryError, Problem, equation_summary
+from .noise import ar1_noise_model, noise_estimate, whitened_chi2
+from .prepared import prepare
+from .problem import Problem, equation_summary
 from .results import FitResult
 from .selection import bic
 from .splitters import LeaveOneFlightOut, TimeSplit
@@ -40,68 +40,6 @@ PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state"
 _FAIL = 1e3
 #: Input-kind effects (an updraft) and their neutral values, from the registry.
 _INPUT_NEUTRAL = {e.symbol: e.neutral for e in EFFECTS.values() if e.kind == "input"}
-
-
-def noise_estimate(y: np.ndarray) -> float:
-    """Robust white-noise RMS of a sampled channel from its second differences.
-
-    ``1.4826 MAD(y[k+1] - 2 y[k] + y[k-1]) / sqrt(6)``: smooth signal
-    content cancels in the second difference, white noise of RMS s gives a
-    difference of RMS s sqrt(6).
-
-    Parameters
-    ----------
-    y : array_like
-        Samples of one channel (uniformly spaced).
-
-    Returns
-    -------
-    float
-        Noise RMS, in the unit of ``y``.
-    """
-    d2 = np.diff(np.asarray(y, dtype=float), 2)
-    mad = np.median(np.abs(d2 - np.median(d2)))
-    return float(1.4826 * mad / math.sqrt(6.0))
-
-
-@dataclass
-class _FlightData:
-    flight: object
-    t: np.ndarray
-    channels: dict           # name -> measured values
-    sigma: dict              # name -> noise RMS estimate
-    scale: dict              # name -> channel scale (RMS) for the normalised gap
-    x0: np.ndarray           # initial state (measured or default)
-    nuisance: tuple          # indices of the fitted initial states
-    psi: float
-    with_position: bool
-
-
-def _prepare(fl):
-    from samara_ctrl.flightdata import CHANNELS
-    chans = {c: np.asarray(v, dtype=float) for c, v in fl.channels.items() if c in CHANNELS}
-    wp = any(c in chans for c in ("phi", "z"))
-    x0 = np.zeros(6 if wp else 4)
-    x0[:4] = fl.x0
-    if wp:
-        x0[4] = chans["phi"][0] if "phi" in chans else 0.0
-        x0[5] = chans["z"][0] if "z" in chans else 0.0
-    sigma = {c: max(noise_estimate(y), 1e-6 * (np.std(y) + 1e-12)) for c, y in chans.items()}
-    # channel scale for the normalised gap: its RMS (the generator's noise scale)
-    scale = {c: float(np.sqrt(np.mean(y ** 2))) or 1.0 for c, y in chans.items()}
-    if "cd0" in fl.inputs and np.ptp(fl.inputs["cd0"]) > 0:
-        raise DiscoveryError(f"{fl.source}: a time-varying 'cd0' input is not supported by "
-                             f"the discrepancy workflow (C_D0 is the tunable it calibrates); "
-                             f"drop the column")
-    if "psi" in fl.inputs and np.ptp(fl.inputs["psi"]) > 1e-12:
-        raise DiscoveryError(f"{fl.source}: a time-varying 'psi' input is not supported by "
-                             f"the discrepancy workflow yet; give flights at constant psi")
-    psi = float(fl.inputs["psi"][0]) if "psi" in fl.inputs else 0.0
-    # every initial state is estimated per flight (an offset from the measured value, or
-    # from the stated default where the channel is not measured): a noisy first sample
-    # would otherwise bias the whole transient
-    return _FlightData(fl, np.asarray(fl.t, dtype=float), chans, sigma, scale, x0,
-                       tuple(range(4)), psi, wp)
 
 
 class TransientProblem(Problem):
@@ -124,7 +62,7 @@ class TransientProblem(Problem):
         from samara_ctrl.flightdata import check_flights
         self.base, self.n_nodes = base, n_nodes
         check_flights(flights, base)
-        self.data = [_prepare(fl) for fl in flights]
+        self.data = [prepare(fl) for fl in flights]
         self.every = [np.ones(len(fd.t), bool) for fd in self.data]
         if len(self.data) >= 2:
             # leave one flight out, every flight in turn (a near-steady flight alone can
@@ -137,6 +75,7 @@ class TransientProblem(Problem):
             ((self.train, self.test),) = [([a], [b]) for a, b in self.splitter.split()]
         self.holdout = self.splitter.description
         self.predictions = {}
+        self._residual_cache = {}
 
     # ------------------------------------------------------------------
     def folds(self) -> list:
@@ -426,6 +365,43 @@ class TransientProblem(Problem):
                      for c, r in rr.items()} for rr, fd in zip(res, self.data)]
             out["truth_gap"] = self.gap(tres)
         return out
+
+    def noise_model(self, fit) -> dict:
+        """Per channel AR(1) noise model from ``fit``'s residual (:mod:`~.noise`).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fit on the estimation data.
+
+        Returns
+        -------
+        dict
+        """
+        return ar1_noise_model([{c: r[m] for c, r in rr.items()} for rr, m in
+                                zip(self.residuals(fit), self.train)],
+                               [fd.sigma for fd in self.data])
+
+    def rescore(self, fits, scores, model) -> None:
+        """Whitened BIC and held-out chi2 of every fitted candidate (``scores`` in place).
+
+        Parameters
+        ----------
+        fits : dict of FitResult
+            Fits on the estimation data.
+        scores : dict
+            Their scores (:meth:`score`), updated.
+        model : dict
+            The noise model (:meth:`noise_model`).
+        """
+        sig = [fd.sigma for fd in self.data]
+        for name, fit in fits.items():
+            if name not in self._residual_cache:
+                self._residual_cache[name] = self.residuals(fit)
+            res = self._residual_cache[name]
+            scores[name]["bic"] = bic(whitened_chi2(res, sig, model, self.train), fit.k, fit.n)
+            scores[name]["holdout_chi2"] = whitened_chi2(self.predictions[name], sig, model,
+                                                         self.test)
 
     def noise_floor(self, final=None) -> dict:
         """The noise estimate of each channel, in the unit of :meth:`gap`.

@@ -36,7 +36,7 @@ def test_names_the_hidden_effect_and_shrinks_the_gap(effect, seed):
     """Every candidate (and none) over two noise seeds, 1 % noise, default sizes."""
     d = discover(effect, seed=seed)
     r = d.report()
-    assert r["effect"] == effect, r["verdict"]
+    assert r["effect"] == effect, r["verdict_text"]
     g = r["gap_vs_truth"]
     if effect != "none":
         assert g["before"]["all"] / g["after"]["all"] >= 5.0      # issue: >= 5x at default size
@@ -49,7 +49,7 @@ def test_names_the_hidden_effect_and_shrinks_the_gap(effect, seed):
 @pytest.mark.parametrize("effect", ["seed_drag", "roll_offset"])
 def test_without_theta_dot_and_other_seed(effect):
     d = discover(effect, seed=7, drop=("theta_dot",))
-    assert d.effect_ == effect, d.verdict_
+    assert d.effect_ == effect, d.verdict_text_
 
 
 @pytest.mark.parametrize("effect", ["lev_lift", "seed_drag", "updraft"])
@@ -79,7 +79,7 @@ def test_added_mass_found_although_the_last_flight_starts_near_trim():
     missed)."""
     d = Discovery("norberg").fit(flights("added_mass", seed=270, noise=0.02,
                                          drop=("theta_dot",)))
-    assert d.effect_ == "added_mass", d.verdict_
+    assert d.effect_ == "added_mass", d.verdict_text_
     assert d.holdout_ == "leave one flight out (3 folds)"
 
 
@@ -111,7 +111,7 @@ def test_weak_effect_is_not_confirmed():
     d = Discovery("norberg").fit(flights("seed_drag", seed=3, noise=0.05,
                                          size=0.05 * DEFAULT_EFFECT_SIZE["seed_drag"]))
     assert d.effect_ == "none"
-    assert "no effect" in d.verdict_
+    assert "no effect" in d.verdict_text_ and "too weak" not in d.verdict_text_
 
 
 def test_cli_discover(tmp_path, capsys):

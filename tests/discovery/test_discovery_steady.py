@@ -71,7 +71,7 @@ def test_added_mass_has_no_steady_signature():
 def test_steady_names_the_hidden_effect(effect, seed):
     d = Discovery("norberg").fit(rows(effect, seed=seed))
     named = [d.effect_] + d.indistinguishable_
-    assert effect in named, d.verdict_
+    assert effect in named, d.verdict_text_
     if effect == "none":
         assert d.effect_ == "none"
     else:
@@ -91,7 +91,7 @@ def test_repeated_rows_at_one_psi_cannot_tell_the_effects_apart(seed):
     d = Discovery("norberg").fit(data)
     assert {d.effect_, *d.indistinguishable_} == {"lev_lift", "roll_offset", "seed_drag",
                                                    "updraft"}
-    assert "cannot be told apart" in d.verdict_
+    assert "cannot be told apart" in d.verdict_text_
 
 
 def test_generated_steady_rows_share_one_effect():
