@@ -87,7 +87,8 @@ def test_cli_catches_only_toolbox_and_file_errors():
 def _all_modules():
     import samara_ctrl
     for info in pkgutil.walk_packages(samara_ctrl.__path__, "samara_ctrl."):
-        yield importlib.import_module(info.name)
+        if not info.name.endswith("__main__"):          # running it would start the CLI
+            yield importlib.import_module(info.name)
 
 
 def test_every_error_class_derives_from_samara_error():

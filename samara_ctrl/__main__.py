@@ -1,0 +1,7 @@
+"""``python -m samara_ctrl``: the ``samara-ctrl`` command line."""
+
+import sys
+
+from samara_ctrl.cli import main
+
+sys.exit(main())
