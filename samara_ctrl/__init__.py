@@ -10,23 +10,39 @@ top of the repository and install as ``samara_ctrl.plant`` and
 the checkout's ``samara_ctrl/`` folder shadows the installed package; so that
 ``import samara_ctrl.plant`` (and ``python -m pytest``, ``python -m
 samara_ctrl``, the benchmarks) still work there and run the checkout's code,
-the repository root is added to this package's search path when, and only
-when, this file sits in a checkout (a ``pyproject.toml`` and ``plant/`` beside
-it).  An installed copy is not affected.
+a finder maps those two names to the checkout's folders when, and only
+when, this file sits in a checkout (a ``pyproject.toml``, ``plant/`` and
+``controllers/`` beside it).  An installed copy is not affected.
 """
 
+import sys as _sys
+from importlib.util import spec_from_file_location as _spec
 from pathlib import Path as _Path
 
 __version__ = "0.1.0"
 
 
-def _add_checkout_root():
+class _CheckoutFinder:
+    """Finds ``samara_ctrl.plant`` and ``samara_ctrl.controllers`` in a source checkout."""
+
+    def __init__(self, folders):
+        self.folders = folders
+
+    def find_spec(self, name, path=None, target=None):
+        folder = self.folders.get(name)
+        if folder is None:
+            return None
+        return _spec(name, folder / "__init__.py", submodule_search_locations=[str(folder)])
+
+
+def _install_checkout_finder():
     here = _Path(__file__).resolve().parent
     root = here.parent
-    if ((root / "pyproject.toml").is_file() and (root / "plant" / "__init__.py").is_file()
-            and (root / "controllers" / "__init__.py").is_file()
-            and not (here / "plant").exists() and str(root) not in __path__):
-        __path__.append(str(root))
+    folders = {f"samara_ctrl.{n}": root / n for n in ("plant", "controllers")}
+    in_checkout = ((root / "pyproject.toml").is_file() and not (here / "plant").exists()
+                   and all((f / "__init__.py").is_file() for f in folders.values()))
+    if in_checkout and not any(isinstance(f, _CheckoutFinder) for f in _sys.meta_path):
+        _sys.meta_path.insert(0, _CheckoutFinder(folders))
 
 
-_add_checkout_root()
+_install_checkout_finder()
