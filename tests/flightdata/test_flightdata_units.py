@@ -208,7 +208,7 @@ def test_estimate_at_a_bound_is_flagged():
     assert r["at_bound"] == [{"parameter": "k_lev", "estimate": pytest.approx(4.0),
                               "bound": "upper", "limit": 4.0}]
     assert "caution: estimate(s) at a bound of the search range: k_lev = 4 (its upper bound 4)" \
-        in r["verdict"]
+        in r["verdict_text"]
     lev = [c for c in r["candidates"] if c["name"] == "lev_lift"][0]
     assert lev["at_bound"] == ["k_lev"]
     assert d.final_.at_bound == r["at_bound"]
