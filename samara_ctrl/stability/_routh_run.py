@@ -64,6 +64,11 @@ def _run(a: np.ndarray, tol: float, eps_val: float, exact, fallible: bool = Fals
     big = max(range(n + 1), key=lambda k: abs(a[k]))
     E = math.frexp(a[big])[1]
     a_s = np.array([math.ldexp(float(x), -E) for x in a])
+    if a_s[0] == 0.0:
+        raise InputError(
+            f"the coefficients span more than floating point can hold at once (leading "
+            f"coefficient {float(a[0]):.3g} against the largest {float(a[big]):.3g}): rescale "
+            f"the polynomial's variable (s -> k s) so that its coefficients are closer in size")
     eps_s = math.ldexp(eps_val, -E)
     sizes = term_sizes(a_s)
     flushed = [k for k in range(1, n + 1) if a_s[k] != 0 and abs(a_s[k]) <= tol * sizes[k]]

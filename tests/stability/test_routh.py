@@ -486,3 +486,10 @@ def test_exact_false_on_an_extreme_range_says_why():
 def test_bad_exact(exact):
     with pytest.raises(ValueError, match="exact must be 'auto', True or False"):
         routh_array([1, 2, 3], exact=exact)
+
+
+def test_coefficients_beyond_the_float_range_get_a_clear_error():
+    """Scaling by the largest coefficient would underflow the leading one to 0 (was a
+    'math domain error')."""
+    with pytest.raises(ValueError, match=r"span more than floating point can hold.*rescale"):
+        routh_array([1e-200, 1.0, 1e200])
