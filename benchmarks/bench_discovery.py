@@ -100,4 +100,8 @@ def sizes(only=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import os
+    print("load average before: %.2f %.2f %.2f (%d CPUs)" % (*os.getloadavg(), os.cpu_count()))
+    rc = main()
+    print("load average after:  %.2f %.2f %.2f" % os.getloadavg())
+    sys.exit(rc)
