@@ -32,8 +32,8 @@ from .analysis import (Eigenvalue, StabilityAnalysis, analyse, charpoly_eq30, de
                        eigen_table, rise_time)
 from .appendix import (ENTRIES, ERRATA, ERRATUM_TOL, NOTES, ZERO_FLOOR, AppendixCheck,
                        EntryCheck, check_appendix, corrected_entries, printed_entries)
-from .criteria import (Criterion, cd0_bound_eq26, cd0_bound_eq42, cd0_bound_eq44, cd0_bounds,
-                       evaluate_criteria)
+from .criteria import (PSI0_NOTE, ROLES, Criterion, cd0_bound_eq26, cd0_bound_eq42,
+                       cd0_bound_eq44, cd0_bounds, evaluate_criteria)
 from .routh import RouthResult, routh_array
 from .sweeps import EigenSweep, PsiSweep, eig_distance, eigen_sweep, psi_sweep
 
@@ -42,7 +42,7 @@ __all__ = [
     "Eigenvalue", "StabilityAnalysis", "analyse", "decompose", "charpoly_eq30",
     "eigen_table", "rise_time",
     # criteria
-    "Criterion", "evaluate_criteria", "cd0_bounds",
+    "Criterion", "evaluate_criteria", "cd0_bounds", "ROLES", "PSI0_NOTE",
     "cd0_bound_eq26", "cd0_bound_eq42", "cd0_bound_eq44",
     # sweeps
     "EigenSweep", "eigen_sweep", "eig_distance", "PsiSweep", "psi_sweep",

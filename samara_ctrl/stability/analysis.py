@@ -262,8 +262,10 @@ class StabilityAnalysis(JSONResult):
         lines.append(f"  dominant {self.dominant.value.real:.3f}: rise time ~ "
                      f"1.8/{self.dominant.omega_n:.3f} = {self.rise_time:.3f} s")
         for c in self.criteria.values():
-            lines.append(f"  [{'ok' if c.holds else 'FAIL'}] {c.equation:10s} {c.statement}: "
-                         f"margin {c.margin:.4g} (relative {c.relative:+.3f})")
+            mark = ("ok" if c.holds else "FAIL") if c.applies else "n/a"
+            lines.append(f"  [{mark}] {c.equation:10s} {c.statement}: "
+                         f"margin {c.margin:.4g} (relative {c.relative:+.3f})"
+                         + (f" [{c.note}]" if c.note else ""))
         return "\n".join(lines)
 
 
@@ -316,7 +318,8 @@ def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
     cp30 = charpoly_eq30(A)
     routh = routh_array(cp)
     bounds = cd0_bounds(tr, n_nodes)
-    crit = evaluate_criteria(A, parts, eig_A, routh, bounds)
+    # the blade's roll is the psi input plus the specimen's roll offset psi0
+    crit = evaluate_criteria(A, parts, eig_A, routh, bounds, psi=tr.psi + tr.params.psi0)
     return StabilityAnalysis(
         trim=tr, A=A, A_star=parts["A_star"], A_bar=parts["A_bar"],
         A_star_1=parts["A_star_1"], A_star_2=parts["A_star_2"],

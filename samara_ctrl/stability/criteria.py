@@ -23,7 +23,13 @@ import numpy as np
 from samara_ctrl.results import JSONResult
 
 __all__ = ["Criterion", "evaluate_criteria", "cd0_bounds",
-           "cd0_bound_eq26", "cd0_bound_eq42", "cd0_bound_eq44"]
+           "cd0_bound_eq26", "cd0_bound_eq42", "cd0_bound_eq44", "ROLES", "PSI0_NOTE"]
+
+#: The role of a criterion: what it is evidence of.
+PSI0_ROLE = "psi = 0 argument"
+ROLES = ("stability test", PSI0_ROLE, "existence condition")
+#: The note of a psi = 0 argument evaluated at psi != 0.
+PSI0_NOTE = "derived for ψ = 0; not a stability test at this ψ"
 
 
 # ----------------------------------------------------------------------
@@ -117,6 +123,18 @@ class Criterion(JSONResult):
     relative : float
         ``margin`` divided by a natural scale of the compared terms, so that
         criteria can be compared (dimensionless).
+    role : str
+        What the criterion is evidence of (:data:`ROLES`):
+        ``"stability test"`` (the eigenvalues of ``A_e``, the Routh array:
+        conclusive at any psi), ``"psi = 0 argument"`` (the paper's Sec. 5
+        argument on the decoupled ``A_e*``, Eqs. 32-36 and 41-44, derived
+        for psi = 0) or ``"existence condition"`` (Eq. 26, necessary for an
+        equilibrium to exist; not about stability).
+    applies : bool
+        False for a ``"psi = 0 argument"`` evaluated at psi != 0: its
+        value is computed, but it is not a stability test there.
+    note : str
+        Why it does not apply (:data:`PSI0_NOTE`), else empty.
     """
 
     name: str
@@ -125,12 +143,37 @@ class Criterion(JSONResult):
     holds: bool
     margin: float
     relative: float
+    role: str = "stability test"
+    applies: bool = True
+    note: str = ""
 
     @classmethod
-    def of(cls, name, equation, statement, margin, scale):
+    def of(cls, name, equation, statement, margin, scale, role="stability test", psi=0.0):
+        """The criterion ``margin > 0`` with relative margin ``margin / |scale|``.
+
+        Parameters
+        ----------
+        name, equation, statement : str
+            Key, where the paper states it, and the inequality in words.
+        margin : float
+            Signed margin (> 0 holds).
+        scale : float
+            Natural scale of the compared terms (0 or None: 1).
+        role : str, optional
+            One of :data:`ROLES`.
+        psi : float, optional
+            Feathering angle (rad) of the equilibrium; a ``"psi = 0
+            argument"`` at ``psi != 0`` gets ``applies=False`` and the note
+            :data:`PSI0_NOTE`.
+
+        Returns
+        -------
+        Criterion
+        """
         scale = abs(scale) if scale else 1.0
+        applies = role != PSI0_ROLE or psi == 0.0
         return cls(name, equation, statement, bool(margin > 0), float(margin),
-                   float(margin / scale))
+                   float(margin / scale), role, applies, "" if applies else PSI0_NOTE)
 
 def _stations(params, n_nodes: int) -> np.ndarray:
     """Gauss-Legendre blade stations ``chi = r / R`` on ``[r0, rf]``."""
@@ -170,8 +213,16 @@ def cd0_bounds(tr, n_nodes: int) -> dict:
     }
 
 
-def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: dict) -> dict:
+def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: dict, *,
+                      psi: float = 0.0) -> dict:
     """The stability criteria of one equilibrium, each as a :class:`Criterion`.
+
+    The paper's Sec. 5 argument (Eqs. 32-36 on the decoupled ``A_e*``, and
+    the ``A34 < 0`` bounds of Eqs. 41-44) is derived for psi = 0; at any
+    other psi those criteria are still evaluated but marked
+    ``applies=False`` with the note :data:`PSI0_NOTE`.  Only the eigenvalues
+    of ``A_e`` and the Routh array (``role="stability test"``) decide
+    stability at every psi.
 
     Parameters
     ----------
@@ -186,6 +237,8 @@ def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: d
         The Routh array of the characteristic polynomial.
     bounds : dict
         The C_D0 bounds, as from :func:`cd0_bounds`.
+    psi : float, optional
+        Feathering angle (rad) of the equilibrium.
 
     Returns
     -------
@@ -197,23 +250,25 @@ def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: d
     """
     cd0 = bounds["cd0"]
     b26, b44 = bounds["eq26"]["bound"], bounds["eq44"]["bound"]
+    arg = {"role": PSI0_ROLE, "psi": float(psi)}
     crit = {}
-    crit["eq33_A21"] = Criterion.of("eq33_A21", "Eq. 33", "A21 < 0", -A[1, 0], A[1, 0])
-    crit["eq33_A22"] = Criterion.of("eq33_A22", "Eq. 33", "A22 < 0", -A[1, 1], A[1, 1])
+    crit["eq33_A21"] = Criterion.of("eq33_A21", "Eq. 33", "A21 < 0", -A[1, 0], A[1, 0], **arg)
+    crit["eq33_A22"] = Criterion.of("eq33_A22", "Eq. 33", "A22 < 0", -A[1, 1], A[1, 1], **arg)
     tr2 = A[2, 2] + A[3, 3]
     crit["eq36_trace"] = Criterion.of("eq36_trace", "Eq. 36", "A33 + A44 < 0", -tr2,
-                                      abs(A[2, 2]) + abs(A[3, 3]))
+                                      abs(A[2, 2]) + abs(A[3, 3]), **arg)
     det2 = A[2, 2] * A[3, 3] - A[2, 3] * A[3, 2]
     crit["eq36_det"] = Criterion.of("eq36_det", "Eq. 36", "A33 A44 > A34 A43", det2,
-                                    abs(A[2, 2] * A[3, 3]) + abs(A[2, 3] * A[3, 2]))
+                                    abs(A[2, 2] * A[3, 3]) + abs(A[2, 3] * A[3, 2]), **arg)
     crit["a34_negative"] = Criterion.of("a34_negative", "Eq. 41", "A34 < 0 (sufficient for "
-                                        "the Eq. 36 determinant condition)", -A[2, 3], A[2, 3])
+                                        "the Eq. 36 determinant condition)", -A[2, 3], A[2, 3],
+                                        **arg)
     crit["eq26_necessary"] = Criterion.of(
         "eq26_necessary", "Eq. 25/26", f"C_D0 < pi lambda^2 R^2/(2 r0^2) = {b26:.4g}",
-        b26 - cd0, b26)
+        b26 - cd0, b26, role="existence condition")
     crit["eq44_cd0"] = Criterion.of("eq44_cd0", "Eq. 44",
                                     f"C_D0 <= {b44:.4g} (A34 < 0 at every station)",
-                                    b44 - cd0, b44)
+                                    b44 - cd0, b44, **arg)
     max_re = max(e.value.real for e in eig_A)
     crit["eig_A"] = Criterion.of("eig_A", "Eq. 29", "all eigenvalues of A_e in the left "
                                  "half plane", -max_re, max(e.omega_n for e in eig_A))
@@ -227,5 +282,5 @@ def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: d
         re = max(np.linalg.eigvals(sub).real)
         crit[key] = Criterion.of(key, "Eq. 32" if key.endswith("1") else "Eq. 35",
                                  f"{'A*_e,1' if key.endswith('1') else 'A*_e,2'} stable",
-                                 -re, np.max(np.abs(np.linalg.eigvals(sub))))
+                                 -re, np.max(np.abs(np.linalg.eigvals(sub))), **arg)
     return crit
