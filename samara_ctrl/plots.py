@@ -160,11 +160,22 @@ def plot_psi_sweep(sweep, fig=None):
 def plot_closed_loop(runs, cplant=None, title=None, fig=None):
     """Closed-loop responses: theta, v0, phi_dot, psi, cd0 and the wind.
 
+    Each run draws its own wind ``w(t)`` and its own references: a
+    reference only for an output its controller tracks
+    (:attr:`ClosedLoopResult.tracked <samara_ctrl.closed_loop.ClosedLoopResult>`;
+    every finite reference when the controller does not say), in the
+    run's colour, dotted and labelled ``"<run> reference"``.
+
     Parameters
     ----------
     runs : list of (label, ClosedLoopResult)
+        The runs, each drawn in its own colour and line style.
     cplant : ControlledPlant, optional
         Draws the actuator limits.
+    title : str, optional
+        Figure title.
+    fig : matplotlib.figure.Figure, optional
+        Figure with six axes to draw into (default: a new one).
 
     Returns
     -------
@@ -175,18 +186,24 @@ def plot_closed_loop(runs, cplant=None, title=None, fig=None):
         r = res.response
         t, x, u = r.time, r.states, r.inputs
         style = ["-", "--", "-.", ":"][k % 4]
-        ax[0].plot(t, np.degrees(x[0]), style, label=label)
-        ax[1].plot(t, x[3], style, label=label)
-        ax[2].plot(t, x[2] / (2 * math.pi), style, label=label)
-        ax[3].plot(t, np.degrees(x[4]), style, label=f"{label}")
-        ax[4].plot(t, x[5], style, label=f"{label}")
-        if k == 0:
-            ax[5].plot(t, u[2], "k-", label="w")
-            ref = res.ref_samples
-            if np.all(np.isfinite(ref)):
-                ax[0].step(res.t_samples, np.degrees(ref[0]), "k:", where="post", lw=1,
-                           label="reference")
-                ax[1].step(res.t_samples, ref[1], "k:", where="post", lw=1, label="reference")
+        color = f"C{k % 10}"
+        ax[0].plot(t, np.degrees(x[0]), style, color=color, label=label)
+        ax[1].plot(t, x[3], style, color=color, label=label)
+        ax[2].plot(t, x[2] / (2 * math.pi), style, color=color, label=label)
+        ax[3].plot(t, np.degrees(x[4]), style, color=color, label=label)
+        ax[4].plot(t, x[5], style, color=color, label=label)
+        names = list(r.input_labels) if r.input_labels is not None else []
+        w = u[names.index("w")] if "w" in names else u[2]
+        ax[5].plot(t, w, style, color=color, label=f"{label}: w")
+        tracked = getattr(res, "tracked", None)
+        ref = np.asarray(res.ref_samples, dtype=float)
+        for row, (a, name, scale) in enumerate(((ax[0], "theta", 180 / math.pi),
+                                                (ax[1], "v0", 1.0))):
+            if (tracked is not None and name not in tracked) or ref.size == 0 \
+                    or not np.all(np.isfinite(ref[row])):
+                continue
+            a.step(res.t_samples, ref[row] * scale, ":", color=color, where="post", lw=1.2,
+                   label=f"{label} reference")
     if cplant is not None:
         for a, lo, hi, sc in ((ax[3], cplant.servo.lower, cplant.servo.upper, 180 / math.pi),
                               (ax[4], cplant.drag.lower, cplant.drag.upper, 1.0)):
@@ -194,13 +211,15 @@ def plot_closed_loop(runs, cplant=None, title=None, fig=None):
                 a.axhline(v * sc, color="r", lw=0.8, ls="--")
     labels = [r"pitch $\theta$ (deg)", r"vertical velocity $v_0$ (m/s)",
               r"yaw rate $\dot\phi$ (rev/s)", r"feathering $\psi$ (deg)",
-              r"drag coefficient $C_{D_0}$", r"vertical wind $w$ (m/s)"]
+              r"drag coefficient $C_{D_0}$ (–)", r"vertical wind $w$ (m/s)"]
     for a, lab in zip(ax, labels):
         a.set_ylabel(lab)
         a.grid(True, alpha=0.3)
     for a in ax[3:]:
         a.set_xlabel("time t (s)")
-    ax[0].legend(fontsize=8, loc="best")
+    for a in (ax[0], ax[1], ax[5]):
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

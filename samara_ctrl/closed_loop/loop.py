@@ -31,7 +31,7 @@ from samara_ctrl.plant.simulation import zoh_integrator
 
 from .gusts import no_gust
 
-__all__ = ["simulate_closed_loop", "ClosedLoopResult"]
+__all__ = ["simulate_closed_loop", "ClosedLoopResult", "tracked_outputs"]
 
 
 # ----------------------------------------------------------------------
@@ -64,6 +64,12 @@ class ClosedLoopResult:
     stats : dict
         The controller's ``stats()`` after the run (empty if it has none):
         for the MPC the fallbacks by kind, ``clipped``, ``saturated_refs``.
+    tracked : tuple of str or None
+        The outputs (``"theta"``, ``"v0"``) the controller tracks, from its
+        ``tracked`` attribute or its ``loop``
+        (:data:`samara_ctrl.controllers.loops.CHANNELS`); ``()`` for one
+        that tracks none (open loop); None when the controller does not
+        say.  Plots draw a reference only for a tracked output.
     """
 
     response: ct.TimeResponseData
@@ -76,11 +82,36 @@ class ClosedLoopResult:
     controller: str = ""
     notes: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    tracked: tuple | None = None
 
     @property
     def real_time_factor(self) -> float:
         """Simulated time divided by wall time (> 1 is faster than real time)."""
         return float(self.response.time[-1] / self.wall_time)
+
+
+def tracked_outputs(controller):
+    """The outputs ``controller`` tracks: its ``tracked``, else those of its ``loop``.
+
+    Parameters
+    ----------
+    controller : callable
+        A closed-loop controller (LQR, MPC, open loop or a user's callable).
+
+    Returns
+    -------
+    tuple of str or None
+        E.g. ``("v0",)`` for a heave loop; None when the controller names
+        neither.
+    """
+    tracked = getattr(controller, "tracked", None)
+    if tracked is not None:
+        return tuple(tracked)
+    from samara_ctrl.controllers.loops import CHANNELS, OUTPUT_NAMES
+    loop = getattr(controller, "loop", None)
+    if isinstance(loop, str) and loop in CHANNELS:
+        return tuple(OUTPUT_NAMES[i] for i in CHANNELS[loop][0])
+    return None
 
 
 def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, x0=None,
@@ -181,4 +212,5 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
     return ClosedLoopResult(resp, np.asarray(ts), np.asarray(us).T, np.asarray(rs).T,
                             np.asarray(times), int(getattr(controller, "fallbacks", 0)), wall,
                             getattr(controller, "name", type(controller).__name__),
-                            stats=dict(controller.stats()) if hasattr(controller, "stats") else {})
+                            stats=dict(controller.stats()) if hasattr(controller, "stats") else {},
+                            tracked=tracked_outputs(controller))

@@ -94,6 +94,7 @@ class OpenLoop:
 
     name = "open"
     fallbacks = 0
+    tracked = ()                       # tracks no output (plots draw no reference)
 
     def __init__(self, cplant, trim):
         _, self.u = cplant.equilibrium(trim)
