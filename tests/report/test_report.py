@@ -3,13 +3,14 @@ path, and a real render in headless Chromium."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 
 import pytest
 
 from samara_ctrl.cli import main
-from samara_ctrl.report import MARKER, REPORT_FILES, ReportError, write_report
+from samara_ctrl.report import FIGURE_FILES, MARKER, REPORT_FILES, ReportError, write_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -24,7 +25,7 @@ def report_dir(tmp_path_factory):
 
 def test_three_files_and_json_keys(report_dir):
     assert sorted(p.name for p in report_dir.iterdir()) == sorted(
-        [*REPORT_FILES, ".samara-ctrl-manifest.json"])       # the three files + the manifest
+        [*REPORT_FILES, *FIGURE_FILES.values(), ".samara-ctrl-manifest.json"])  # + the PNGs
     d = json.loads((report_dir / "report.json").read_text())
     for key in ("trim", "A", "eig_A", "eig_A_star", "eig_A_bar", "routh", "criteria",
                 "cd0_bounds", "appendix_check"):
@@ -46,6 +47,28 @@ def test_html_is_self_contained_with_figures(report_dir):
         assert section in html, section
     md = (report_dir / "report.md").read_text()
     assert md.startswith(f"<!-- {MARKER} -->") and "| criterion |" in md
+
+
+def test_markdown_links_png_files_beside_it_not_base64(report_dir):
+    md = (report_dir / "report.md").read_text()
+    assert "data:image" not in md and "base64" not in md
+    assert len(md) < 40_000                                   # was 400 KB of base64
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert sorted(links) == sorted(FIGURE_FILES.values())
+    manifest = json.loads((report_dir / ".samara-ctrl-manifest.json").read_text())
+    for name in links:
+        png = report_dir / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+        assert name in manifest["files"]                       # owned, so a rerun may replace it
+
+
+def test_report_never_overwrites_a_foreign_png(tmp_path):
+    mine = tmp_path / FIGURE_FILES["fig10"]
+    mine.write_bytes(b"my own picture")
+    with pytest.raises(ReportError, match=r"report-fig10\.png: exists and was not written"):
+        write_report("norberg", tmp_path)
+    assert mine.read_bytes() == b"my own picture"
+    assert not (tmp_path / "report.md").exists()
 
 
 @pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
