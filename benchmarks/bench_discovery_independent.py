@@ -42,7 +42,23 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-EFFECT_COLUMNS = ("lev_lift", "roll_offset", "seed_drag", "added_mass", "updraft")
+EFFECT_COLUMNS = ("lev_lift", "roll_offset", "seed_drag", "added_mass", "updraft", "theta_bias")
+
+
+def family_of(name: str) -> str:
+    """The benchmark family of a toolbox effect name (from the toolbox's registry).
+
+    Every LEV form (``lev_lift``, ``lev_lift_only``, ``lev_drag``, ``lev_span``:
+    registry family ``lev``) is the benchmark's ``lev_lift`` family; both seed
+    drags are ``seed_drag``; a sensor bias keeps its own name (``theta_bias``).
+    """
+    from samara_ctrl.plant.effects import EFFECTS
+    e = EFFECTS.get(name)
+    if e is None:
+        return name
+    if e.family == "lev":
+        return "lev_lift"
+    return e.name if e.family == "sensor_bias" else e.family
 FLAG_COLUMNS = ("ambiguous", "partial", "unexplained", "error")
 VERDICTS = ("explained", "partially explained", "unexplained")
 
@@ -163,7 +179,9 @@ def run_case(args):
                    elapsed=None)
         return res
     gb, ga = rep.get("gap_before") or {}, rep.get("gap_after") or {}
-    res.update(effect=rep.get("effect"), named=named_effects(rep), verdict=rep.get("verdict"),
+    res.update(effect=rep.get("effect"), named=named_effects(rep),
+               families=sorted({family_of(n) for n in named_effects(rep)}),
+               equivalences=rep.get("equivalences"), verdict=rep.get("verdict"),
                verdict_class=verdict_class(rep), ambiguity=ambiguity_class(rep),
                gap_before=gb.get("all"), gap_after=ga.get("all"),
                noise_floor=(rep.get("noise_floor") or {}).get("all"),
@@ -180,15 +198,16 @@ def outcome_column(res) -> str:
         return "ambiguous"
     if res["verdict_class"] == "partially explained":
         return "partial"
-    return "+".join(res["named"]) if res["named"] else "none"
+    fams = res.get("families", res["named"])
+    return "+".join(fams) if fams else "none"
 
 
 def truth_set(family: str) -> set:
     """Effect names that are not a wrong name for this family."""
     if family.startswith("two_effects:"):
         return set(family.split(":", 1)[1].split("+"))
-    if family.startswith("equivalent:"):
-        return {family.split(":", 1)[1]}
+    if family.startswith("equivalent:"):          # v0 bias: updraft or the bias itself
+        return {family.split(":", 1)[1], "v0_bias"}
     if family in ("none", "out_of_library"):
         return set()
     return {family}
@@ -203,8 +222,8 @@ def judge(res) -> dict:
            "below_limit": below, "both": None, "equivalence_reported": None}
     if col == "error":
         return out
-    named = set(res["named"])
-    klass = set(res["ambiguity"]) | named
+    named = set(res.get("families", res["named"]))
+    klass = {family_of(n) for n in res["ambiguity"]} | named
     truth = truth_set(fam)
     flagged = col in ("ambiguous", "partial", "unexplained")
     if fam == "none":
@@ -213,13 +232,19 @@ def judge(res) -> dict:
         out["correct"] = col in ("partial", "unexplained") or (below and col == "none")
     elif fam.startswith("two_effects:"):
         out["both"] = named == truth
-        out["correct"] = named == truth or (below and col == "none")
+        # the second effect below the detection limit on top of the first: one suffices
+        each = tr.get("detectable_each")
+        vals = list(each.values()) if isinstance(each, dict) else list(each or [])
+        one_ok = bool(vals) and not all(vals)
+        out["correct"] = (named == truth or (below and col == "none")
+                          or (one_ok and bool(named) and named <= truth))
     else:
-        primary = res["effect"]
-        out["correct"] = (primary in truth or (col == "ambiguous" and bool(truth & klass))
-                          or (below and col == "none"))
+        out["correct"] = ((bool(named) and named <= truth) or
+                          (col == "ambiguous" and bool(truth & klass)) or (below and col == "none"))
         if fam.startswith("equivalent:"):
-            out["equivalence_reported"] = bool(res["ambiguity"])
+            out["equivalence_reported"] = any(
+                {"updraft", "v0_bias"} <= set(q.get("effects", [])) for q in
+                (res.get("equivalences") or []))
     out["wrong_name"] = bool(named) and not flagged and not named <= truth
     if res["verdict_class"] is not None:
         ok = list(tr["expected_verdicts"]) + (["explained"] if below else [])
@@ -334,6 +359,8 @@ def main(argv=None):
     ap.add_argument("--blas-threads", type=int, default=None,
                     help="set OPENBLAS/OMP/MKL_NUM_THREADS before numpy loads (default: as the "
                          "environment says)")
+    ap.add_argument("--forms", default=None,
+                    help="only these generator forms (comma-separated, e.g. massroll,v0_bias)")
     args = ap.parse_args(argv)
     if args.blas_threads is not None:
         for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -342,6 +369,9 @@ def main(argv=None):
     import independent_flights as gen
 
     cases = gen.benchmark_cases(args.seed)
+    if args.forms:
+        want = set(args.forms.split(","))
+        cases = [c for c in cases if c["form"] in want]
     n = 20 if args.quick and args.n is None else args.n
     todo = subset(cases, n)
     outdir = args.out or tempfile.mkdtemp(prefix="samara_indep_")

@@ -58,11 +58,20 @@ These are options of this one model (named parameters), not copies of it:
 ``k_lev``
     leading-edge-vortex lift gain: ``C_L = k_lev 2 pi sin(alpha)``, and
     ``C_D = C_L sin(alpha) + C_D0`` with that ``C_L`` (default 1).
+``k_levl``, ``k_levd``, ``k_lspan``
+    other forms of the LEV effect: a gain on ``C_L`` in the lift terms of
+    Eq. 8 only (``k_levl``, default 1), a gain on the induced drag
+    ``C_L sin(alpha)`` only (``k_levd``, default 1), and a spanwise gain
+    ``1 + k_lspan (1 - r/R)`` on ``C_L`` in lift and induced drag (stronger
+    inboard, default 0).
 ``psi0``
     roll/feathering offset (rad) added to the commanded ``psi`` (default 0).
 ``cds``
     seed-body drag area ``C_d S`` (m^2): heave force
     ``-1/2 rho C_d S v |v|`` (default 0).
+``cdl``
+    linear seed-body drag coefficient (N s/m): heave force ``-cdl v``
+    (default 0).
 ``m_a``
     apparent (added) mass in heave (kg):
     ``(m + m_a) v0_dot = -m g + ...`` (default 0).
@@ -103,7 +112,7 @@ INPUTS = ("psi", "cd0", "w")
 #: Parameter names, in the order of the CasADi parameter vector ``p``.
 PARAM_NAMES = (
     "mass", "radius", "chord", "f", "r0", "rf", "rho", "g",
-    "k_lev", "psi0", "cds", "m_a",
+    "k_lev", "psi0", "cds", "m_a", "k_levl", "k_levd", "k_lspan", "cdl",
 )
 #: Defaults for the parameters that a specimen may leave out: the span and
 #: the air, then every effect parameter at its neutral value (from the one
@@ -139,8 +148,11 @@ def _loads(theta, theta_dot, phi_dot, v_rel, psi, cd0, p, xi, wi):
     u_eps = ca.sqrt(u2 + EPS_U**2)
     sin_a = -v_pz / u_eps                     # Eq. 7 / Eq. 12
     cos_a = v_py / u_eps
-    cl = p["k_lev"] * 2.0 * ca.pi * sin_a     # Eq. 19 (x LEV gain)
-    cd = cl * sin_a + cd0
+    # Eq. 19 (x LEV gain, x spanwise LEV gain); with the neutral gains (1, 1, 1, 0)
+    # every factor below is exactly 1.0 and the products are bit-identical to Eq. 19
+    cl = p["k_lev"] * 2.0 * ca.pi * sin_a * (1.0 + p["k_lspan"] * (1.0 - r / R))
+    cd = (cl * p["k_levd"]) * sin_a + cd0      # induced drag (x induced-drag gain)
+    cl = cl * p["k_levl"]                      # lift terms only (x lift-only gain)
     q_dyn = 0.5 * rho * chord * u2            # 1/2 rho w |U|^2
     dfy = q_dyn * (sin_a * cl - cos_a * cd)   # Eq. 8
     dfz = q_dyn * (cos_a * cl + sin_a * cd)
@@ -165,7 +177,7 @@ def _rhs(x, u, pv, xi, wi, with_position):
     cp, sp = ca.cos(psi), ca.sin(psi)
     theta_ddot = (-my * cp + mz * sp) / inertia - phi_dot**2 * st * ct
     phi_ddot = (my * sp + mz * cp) / (inertia * ct) + 2.0 * phi_dot * theta_dot * st / ct
-    seed_drag = -0.5 * p["rho"] * p["cds"] * v_rel * ca.fabs(v_rel)
+    seed_drag = -0.5 * p["rho"] * p["cds"] * v_rel * ca.fabs(v_rel) - p["cdl"] * v_rel
     v0_dot = (-m * p["g"] + ct * (fy * sp + fz * cp) + seed_drag) / (m + p["m_a"])
     rows = [theta_dot, theta_ddot, phi_ddot, v0_dot]
     if with_position:

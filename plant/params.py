@@ -67,7 +67,8 @@ def _as_number(where: str, key: str, val) -> float:
 #: Keys a specimen TOML file may carry at top level (required ones first).
 SPECIMEN_KEYS = {
     "required": ("name", "mass", "radius", "chord", "f", "cd0"),
-    "optional": ("r0", "rf", "rho", "g", "k_lev", "psi0", "cds", "m_a"),
+    "optional": ("r0", "rf", "rho", "g", "k_lev", "psi0", "cds", "m_a", "k_levl", "k_levd",
+                 "k_lspan", "cdl"),
     # descriptive keys and tables (catalogue provenance), not used by the model
     "info": ("label", "species", "length", "provenance", "table1", "table2", "table4"),
 }
@@ -101,7 +102,7 @@ class SamaraParams(JSONResult):
         Air density (kg/m^3), > 0 (default 1.225, Table 3).
     g : float, optional
         Gravity (m/s^2), > 0 (default 9.81).
-    k_lev, psi0, cds, m_a : float, optional
+    k_lev, psi0, cds, m_a, k_levl, k_levd, k_lspan, cdl : float, optional
         Optional effect parameters of the model (see
         :mod:`samara_ctrl.plant.model` and the effect registry
         :mod:`samara_ctrl.plant.effects`); neutral by default.
@@ -137,6 +138,10 @@ class SamaraParams(JSONResult):
     psi0: float = PARAM_DEFAULTS["psi0"]
     cds: float = PARAM_DEFAULTS["cds"]
     m_a: float = PARAM_DEFAULTS["m_a"]
+    k_levl: float = PARAM_DEFAULTS["k_levl"]
+    k_levd: float = PARAM_DEFAULTS["k_levd"]
+    k_lspan: float = PARAM_DEFAULTS["k_lspan"]
+    cdl: float = PARAM_DEFAULTS["cdl"]
     source: str = field(default="", compare=False, metadata={"json": False})
 
     def __post_init__(self):
@@ -158,12 +163,11 @@ class SamaraParams(JSONResult):
             raise SpecimenError(
                 f"{where}: need 0 <= r0 < rf <= 1 (fractions of the radius), "
                 f"got r0={self.r0!r}, rf={self.rf!r}")
-        if self.k_lev <= 0:
-            raise SpecimenError(f"{where}: 'k_lev' must be > 0, got {self.k_lev!r}")
-        if self.cds < 0:
-            raise SpecimenError(f"{where}: 'cds' (seed drag area) must be >= 0 m^2, got {self.cds!r}")
-        if self.m_a < 0:
-            raise SpecimenError(f"{where}: 'm_a' (added mass) must be >= 0 kg, got {self.m_a!r}")
+        from .effects import EFFECTS          # each effect's physical range, from the registry
+        for e in EFFECTS.values():
+            why = e.check(getattr(self, e.symbol)) if e.kind == "parameter" else None
+            if why:
+                raise SpecimenError(f"{where}: {why}")
         # derived quantities of the model must be finite and positive too
         for label, value in (("inertia f m R^2 / 3", self.inertia), ("weight m g", self.mass * self.g),
                              ("blade area R w", self.radius * self.chord)):

@@ -37,7 +37,7 @@ from .noise import whiten
 from .problem import EQUATIONS
 
 __all__ = ["ADEQUACY_RULE", "chi2_threshold", "ljung_box", "transient_adequacy",
-           "steady_adequacy", "judge", "VERDICTS"]
+           "steady_adequacy", "judge", "VERDICTS", "localise_flights"]
 
 #: The adequacy test, stated.
 ADEQUACY_RULE = {"level": 0.01, "lags": 10, "sigma2_rel_var_per_sample": 7.9}
@@ -201,6 +201,51 @@ def steady_adequacy(prob, name: str, rule: dict = ADEQUACY_RULE) -> dict:
                 ch["adequate"] for ch in channels.values()),
             "test": "held-out relative errors / given sigma: chi2/N against the "
                     f"{100 * (1 - rule['level']):.0f} % point of chi2_N/N", "channels": channels}
+
+
+def localise_flights(prob, fit) -> dict:
+    """Baseline residual / noise RMS by channel, phase and equation (training samples).
+
+    Parameters
+    ----------
+    prob : TransientProblem
+        The flights.
+    fit : FitResult
+        The recalibrated baseline.
+
+    Returns
+    -------
+    dict
+        ``unit``, ``channels``, ``phases``, ``equations``, ``worst_channel``,
+        ``worst_phase``, ``worst_equation``.
+    """
+    from .problem import equation_summary
+    from .transient import PHASES
+    masks = prob.train
+    res = prob.residuals(fit)
+    prob.localisation_residuals = res
+    chan = {}
+    for rr, fd, m in zip(res, prob.data, masks):
+        for c, r in rr.items():
+            chan.setdefault(c, []).append(r[m] / fd.sigma[c])
+    channels = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in chan.items()}
+    phases = {}
+    for label, a, b in PHASES:
+        vals = []
+        for rr, fd, m in zip(res, prob.data, masks):
+            tt = fd.t - fd.t[0]
+            sel = m & (tt >= a) & (tt < b)
+            for c, r in rr.items():
+                vals.append(r[sel] / fd.sigma[c])
+        v = np.concatenate(vals) if vals else np.array([])
+        phases[label] = float(np.sqrt(np.mean(v ** 2))) if v.size else None
+    equations, worst = equation_summary(channels)
+    return {"unit": "RMS of the baseline residual / noise RMS (1 = at the noise floor)",
+            "channels": channels, "phases": phases, "equations": equations,
+            "worst_channel": max(channels, key=channels.get),
+            "worst_phase": max((p for p in phases if phases[p] is not None),
+                               key=lambda p: phases[p]),
+            "worst_equation": worst}
 
 
 def _equation(c):

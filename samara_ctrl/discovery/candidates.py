@@ -12,8 +12,9 @@ from samara_ctrl.plant.effects import CALIBRATION, EFFECTS
 
 from .problem import DiscoveryError
 
-__all__ = ["CANDIDATES", "CALIBRATED", "candidate_effect", "fitted_symbols", "tunable",
-           "search_bounds", "check_candidates", "AT_BOUND_TOL", "bound_hits"]
+__all__ = ["CANDIDATES", "CALIBRATED", "candidate_effect", "candidate_effects", "combine",
+           "fitted_symbols", "tunable", "search_bounds", "check_candidates", "AT_BOUND_TOL",
+           "bound_hits", "SEP", "is_sensor"]
 
 #: Candidate effects and the model parameter (or input) each one adds
 #: (``"none"``: the recalibrated baseline).  Derived from the registry.
@@ -25,6 +26,56 @@ CALIBRATED = ("f", "cd0")
 AT_BOUND_TOL = 1e-6
 
 _BY_SYMBOL = {**CALIBRATION, **{e.symbol: e for e in EFFECTS.values()}}
+#: Joins the effects of a model with several effects (forward selection): ``"a+b"``.
+SEP = "+"
+
+
+def candidate_effects(name: str) -> list:
+    """The registry entries of a (possibly combined, ``"a+b"``) candidate; ``[]`` for none.
+
+    Parameters
+    ----------
+    name : str
+        ``"none"``, an effect name, or effect names joined by :data:`SEP`.
+
+    Returns
+    -------
+    list of Effect
+    """
+    return [] if name == "none" else [EFFECTS[n] for n in name.split(SEP)]
+
+
+def combine(name: str, effect: str) -> str:
+    """The candidate ``name`` with ``effect`` added (``"none"`` + e is e).
+
+    Parameters
+    ----------
+    name : str
+        A candidate.
+    effect : str
+        An effect name.
+
+    Returns
+    -------
+    str
+    """
+    return effect if name == "none" else f"{name}{SEP}{effect}"
+
+
+def is_sensor(symbol: str) -> bool:
+    """Whether a fitted symbol is a sensor bias (not a model parameter or input).
+
+    Parameters
+    ----------
+    symbol : str
+        A fitted symbol.
+
+    Returns
+    -------
+    bool
+    """
+    t = _BY_SYMBOL.get(symbol)
+    return getattr(t, "kind", None) == "sensor"
 
 
 def candidate_effect(name: str):
@@ -43,19 +94,19 @@ def candidate_effect(name: str):
 
 
 def fitted_symbols(name: str) -> list:
-    """The fitted entries of ``[u; p]`` of candidate ``name``: ``f``, ``cd0`` (and its symbol).
+    """The fitted symbols of candidate ``name``: ``f``, ``cd0`` and each effect's symbol.
 
     Parameters
     ----------
     name : str
-        A key of :data:`CANDIDATES`.
+        A key of :data:`CANDIDATES`, or effect names joined by :data:`SEP`.
 
     Returns
     -------
     list of str
+        Entries of ``[u; p]``, and sensor biases (:func:`is_sensor`).
     """
-    extra = CANDIDATES[name]
-    return list(CALIBRATED) + ([extra] if extra else [])
+    return list(CALIBRATED) + [e.symbol for e in candidate_effects(name)]
 
 
 def tunable(symbol: str):

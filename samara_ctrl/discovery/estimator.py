@@ -15,15 +15,26 @@ import time
 from samara_ctrl.plant import DEFAULT_NODES, as_params
 from samara_ctrl.plant.effects import EFFECTS
 
-from .candidates import CANDIDATES, check_candidates
+from .candidates import CANDIDATES, SEP, candidate_effects, check_candidates, combine
 from .problem import DiscoveryError
 from .results import DiscoveryResult
 from .adequacy import ADEQUACY_RULE, judge, steady_adequacy, transient_adequacy
 from .noise import is_white
-from .selection import SELECTION_RULE, at_bound_caution, compare_to_baseline, select
+from .selection import (SELECTION_RULE, at_bound_caution, compare_to_baseline, select,
+                        select_added)
+from .structure import equivalence_words
 from .threads import single_blas_thread
 
-__all__ = ["Discovery"]
+__all__ = ["Discovery", "MAX_EFFECTS", "SCREEN_KEEP", "SCREEN_MIN_DROP"]
+
+#: At most this many effects in one model (forward selection).
+MAX_EFFECTS = 3
+#: Candidates fitted in full at each stage, the best by the score test
+#: (:func:`~samara_ctrl.discovery.structure.screen`) ...
+SCREEN_KEEP = 4
+#: ... among those whose predicted chi2 drop is at least this (the BIC
+#: penalty of one parameter is ln n, about 7.5 for 1,800 samples).
+SCREEN_MIN_DROP = 1.0
 
 
 class Discovery:
@@ -44,7 +55,15 @@ class Discovery:
     ----------
     effect_ : str
         Selected effect, or ``"none"`` (after :meth:`fit`, like every
-        attribute ending in ``_``).
+        attribute ending in ``_``); several effects joined by ``+``.
+    effects_ : list of str
+        The named effects (forward selection adds effects, each by the same
+        rule, while the model is not adequate; at most :data:`MAX_EFFECTS`).
+    equivalences_ : list of dict
+        Candidates that predict exactly what the named (or best) effects
+        predict, and the measurement that would separate them.
+    path_ : list of dict
+        The forward-selection stages.
     verdict_ : str
         ``"explained"``, ``"partially explained"`` or ``"unexplained"``
         (:mod:`~samara_ctrl.discovery.adequacy`).
@@ -189,35 +208,89 @@ class Discovery:
         self._log(f"selected: {self.effect_} ({self.verdict_text_}); {self.elapsed_:.1f} s")
         return self
 
+    def _score(self, prob, name, fits, scores, warm=None):
+        tc = time.perf_counter()
+        fits[name] = prob.fit(name) if warm is None else prob.fit(
+            name, init=(warm.parameters, warm.nuisance))
+        scores[name] = prob.score(name, fits[name])
+        # the white-noise scores, restored before every rescoring with a noise model
+        scores[name]["raw"] = (scores[name]["bic"], scores[name]["holdout_chi2"])
+        what = ("chi2", "held-out chi2", ".1f", "10") if prob.kind == "transient" else \
+            ("RSS", "held-out", ".4g", "10")
+        self._log(f"  {name:24s} {what[0]} {fits[name].chi2:{what[3]}{what[2]}}  {what[1]} "
+                  f"{scores[name]['holdout_chi2']:{what[3]}{what[2]}}  "
+                  f"({time.perf_counter() - tc:.1f} s)")
+
+    def _screened(self, prob, fit, names, scores, parent="none"):
+        """The candidates worth a full fit at ``fit`` (score test; all of them for steady rows)."""
+        if prob.kind != "transient" or len(names) <= SCREEN_KEEP:
+            return list(names)
+        drop = prob.screen(fit, names)
+        keep = sorted((n for n in names if drop[n] >= SCREEN_MIN_DROP),
+                      key=lambda n: -drop[n])[:SCREEN_KEEP]
+        for n in names:
+            if n not in keep:
+                full = combine(parent, n)
+                scores[full] = {"identifiable": True, "screened_out": True, "bic": None,
+                                "holdout_chi2": None, "gap": None, "parameters": None,
+                                "predicted_chi2_drop": drop[n],
+                                "note": f"screened out: adding {n} to {parent} would lower "
+                                        f"chi2 by {drop[n]:.3g} (score test), less than the "
+                                        f"{SCREEN_KEEP} best"}
+        self._log(f"  screened ({parent}): " + ", ".join(f"{n} {drop[n]:.3g}" for n in
+                                                         sorted(drop, key=lambda n: -drop[n])))
+        return keep
+
     def _fit(self, flights, specimens, sigma):
         prob = self._problem(flights, specimens, sigma)
         fits, scores = {}, {}
-        for name in self.candidate_names:
-            tc = time.perf_counter()
-            if not prob.identifiable(name):
+        self._score(prob, "none", fits, scores)
+        singles = []
+        for name in self.candidate_names[1:]:
+            if prob.identifiable(name):
+                singles.append(name)
+            else:
                 scores[name] = prob.not_identifiable(name)
-                self._log(f"  {name:12s} not identifiable from steady data")
-                continue
-            fits[name] = prob.fit(name)
-            scores[name] = prob.score(name, fits[name])
-            what = ("chi2", "held-out chi2", ".1f", "10") if prob.kind == "transient" else \
-                ("RSS", "held-out", ".4g", "10")
-            self._log(f"  {name:12s} {what[0]} {fits[name].chi2:{what[3]}{what[2]}}  {what[1]} "
-                      f"{scores[name]['holdout_chi2']:{what[3]}{what[2]}}  "
-                      f"({time.perf_counter() - tc:.1f} s)")
+                self._log(f"  {name:24s} not identifiable from this data")
+        for name in self._screened(prob, fits["none"], singles, scores):
+            self._score(prob, name, fits, scores)
         compare_to_baseline(scores)
-        sel, self.noise_model_ = self._noise(prob, fits, scores)
-        self.adequacy_ = (transient_adequacy(prob, sel.effect, self.noise_model_)
-                          if prob.kind == "transient" else steady_adequacy(prob, sel.effect))
+        sel, self.noise_model_ = self._noise(prob, fits, scores, select)
+        adequacy = self._adequacy(prob, sel.effect)
+        self.path_ = [{"model": sel.effect, "adequate": adequacy["adequate"]}]
+        # forward selection: add effects while the model is not adequate (flights)
+        while (prob.kind == "transient" and not adequacy["adequate"] and sel.effect != "none"
+               and len(candidate_effects(sel.effect)) < MAX_EFFECTS):
+            parent = sel.effect
+            have = {e.name for e in candidate_effects(parent)}
+            others = [n for n in singles if n not in have]
+            added = [combine(parent, n) for n in self._screened(prob, fits[parent], others,
+                                                                scores, parent)]
+            for name in added:
+                self._score(prob, name, fits, scores, warm=fits[parent])
+            compare_to_baseline(scores)
+            new, model = self._noise(prob, fits, scores,
+                                     lambda sc: select_added(sc, parent, added))
+            if new.effect == parent:
+                self.path_[-1]["next"] = new.verdict
+                break
+            sel, self.noise_model_ = new, model
+            adequacy = self._adequacy(prob, sel.effect)
+            self.path_.append({"model": sel.effect, "adequate": adequacy["adequate"]})
+        self.adequacy_ = adequacy
         j = judge(sel, self.adequacy_, scores)
         self.problem_, self.selected_, self.hypothesis_ = prob, sel.effect, j["hypothesis"]
         self.effect_ = j["effect"]
+        self.effects_ = [e.name for e in candidate_effects(self.effect_)]
         self.indistinguishable_ = sel.indistinguishable if self.effect_ != "none" else []
         self.baseline_, self.candidates_, self.scores_ = fits["none"], fits, scores
         self.final_ = fits[self.effect_]
         self.at_bound_ = list(self.final_.at_bound)
+        about = self.effect_ if self.effect_ != "none" else self.hypothesis_
+        self.equivalences_ = (prob.equivalences(fits[about], singles) if about else [])
         self.verdict_ = j["verdict"]
-        self.verdict_text_ = j["text"] + at_bound_caution(self.at_bound_)
+        self.verdict_text_ = (j["text"] + equivalence_words(self.equivalences_)
+                              + at_bound_caution(self.at_bound_))
         self.adequacy_["where"] = j["where"]
         self.gap_before_ = scores["none"]["gap"]
         self.gap_after_ = scores[self.effect_]["gap"]
@@ -232,34 +305,38 @@ class Discovery:
         if prob.kind == "steady":
             self.heldout_relative_errors_ = prob.heldout_relative
 
-    def _noise(self, prob, fits, scores):
+    def _adequacy(self, prob, name):
+        if prob.kind == "transient":
+            return transient_adequacy(prob, name, self.noise_model_)
+        return steady_adequacy(prob, name)
+
+    def _noise(self, prob, fits, scores, choose):
         """Select with the noise model of the selected model's residual, until it is stable.
 
-        The noise model comes from the residual of the model the rule selects
-        (the baseline unless an effect wins): a baseline residual that holds an
-        effect is smooth and would pass for strongly coloured noise.  Scores
-        are rescored (whitened) and the rule applied again while the selection
-        changes; white noise leaves every score as it was.
+        The noise model comes from the residual of the model the rule
+        (``choose``) selects (the baseline unless an effect wins): a baseline
+        residual that holds an effect is smooth and would pass for strongly
+        coloured noise.  Scores are rescored (whitened) and the rule applied
+        again while the selection changes; white noise leaves every score as
+        it was.
         """
-        raw = {n: (scores[n]["bic"], scores[n]["holdout_chi2"]) for n in fits}
-
         def rescored(name):
             model = prob.noise_model(fits[name])
             if model is not None:
-                for n, (b, h) in raw.items():
-                    scores[n]["bic"], scores[n]["holdout_chi2"] = b, h
+                for n in fits:
+                    scores[n]["bic"], scores[n]["holdout_chi2"] = scores[n]["raw"]
                 if not is_white(model):
                     prob.rescore(fits, scores, model)
                 compare_to_baseline(scores)
             return model
 
-        sel, tried = select(scores), []
+        sel, tried = choose(scores), []
         while sel.effect not in tried:
             tried.append(sel.effect)
             model = rescored(sel.effect)
             if model is None:
                 return sel, model
-            sel = select(scores)
+            sel = choose(scores)
         if sel.effect != tried[-1]:           # a cycle: score under the chosen model's noise
             model = rescored(sel.effect)
         self._log(f"noise model from the {sel.effect} residual: "
@@ -304,29 +381,57 @@ class Discovery:
     # ------------------------------------------------------------------
     def _result(self) -> DiscoveryResult:
         fr = self.final_
-        params = {k: {"estimate": v, "stderr": fr.stderr.get(k)} for k, v in fr.parameters.items()}
-        cands = [{"name": n, "score": s["holdout_chi2"], "delta_bic": s["delta_bic"],
-                  "holdout_improvement": s["holdout_improvement"], "gap": s["gap"],
+        params = {k: {"estimate": v, "stderr": fr.stderr.get(k),
+                      "stderr_robust": fr.stderr_robust.get(k)} for k, v in fr.parameters.items()}
+        cands = [{"name": n, "score": s["holdout_chi2"], "delta_bic": s.get("delta_bic"),
+                  "holdout_improvement": s.get("holdout_improvement"), "gap": s["gap"],
                   "parameters": s["parameters"],
                   "at_bound": [h["parameter"] for h in self.candidates_[n].at_bound]
                   if n in self.candidates_ else [],
+                  **{k: s[k] for k in ("parent", "delta_bic_vs_parent",
+                                       "holdout_improvement_vs_parent",
+                                       "excess_removed_vs_parent",
+                                       "predicted_chi2_drop", "screened_out") if k in s},
                   **({"identifiable": False, "note": s["note"]}
-                     if s.get("identifiable") is False else {})}
+                     if s.get("identifiable") is False else
+                     {"note": s["note"]} if s.get("screened_out") else {})}
                  for n, s in self.scores_.items()]
         noise = self.noise_model_ or {c: {"sigma": v, "rho": None} for c, v in
                                       self.noise_floor_.items() if c not in ("all", "note")}
+        syms = [e.symbol for e in candidate_effects(self.effect_)]
         return DiscoveryResult(
-            effect=self.effect_, verdict=self.verdict_, verdict_text=self.verdict_text_,
+            effect=self.effect_, effects=self.effects_, verdict=self.verdict_,
+            verdict_text=self.verdict_text_,
             hypothesis=self.hypothesis_, selected=self.selected_, adequacy=self.adequacy_,
             adequacy_rule=ADEQUACY_RULE, noise_model=noise,
-            indistinguishable_from=self.indistinguishable_, at_bound=self.at_bound_,
-            parameters=params, effect_parameter=CANDIDATES[self.effect_],
+            indistinguishable_from=self.indistinguishable_, equivalences=self.equivalences_,
+            at_bound=self.at_bound_, parameters=params,
+            effect_parameter=SEP.join(syms) if syms else None,
+            calibration_shift=self._calibration_shift(),
             correlation=fr.correlation, gap_before=self.gap_before_, gap_after=self.gap_after_,
             gap_shrink=(self.gap_before_["all"] / self.gap_after_["all"]
                         if self.gap_after_["all"] > 0 else None),
             noise_floor=self.noise_floor_, gap_vs_truth=self.truth_gap_,
             holdout=self.holdout_, selection_rule=SELECTION_RULE, data=self.problem_.kind,
-            candidates=cands, localisation=self.localisation_, elapsed_s=self.elapsed_)
+            candidates=cands, path=self.path_, localisation=self.localisation_,
+            elapsed_s=self.elapsed_)
+
+    def _calibration_shift(self) -> dict:
+        """How ``f`` and ``C_D0`` move from the baseline to the selected (or best) model."""
+        about = self.effect_ if self.effect_ != "none" else self.hypothesis_
+        if about is None or about not in self.candidates_:
+            return {}
+        b, a = self.baseline_, self.candidates_[about]
+        out = {"model": about}
+        for k in ("f", "cd0"):
+            if k not in b.parameters or k not in a.parameters:
+                continue
+            se = a.stderr_robust.get(k) or a.stderr.get(k)
+            d = a.parameters[k] - b.parameters[k]
+            out[k] = {"baseline": b.parameters[k], "with_effects": a.parameters[k],
+                      "change": d, "relative_change": d / b.parameters[k],
+                      "change_in_stderr": d / se if se else None}
+        return out
 
     def report(self) -> dict:
         """JSON-ready summary: :attr:`result_` as a dict.

@@ -72,6 +72,6 @@ def prepare(fl):
     # from the stated default where the channel is not measured): a noisy first sample
     # would otherwise bias the whole transient
     return FlightData(fl, np.asarray(fl.t, dtype=float), chans, sigma, scale, x0,
-                       tuple(range(4)), psi, wp)
+                       tuple(range(x0.size)), psi, wp)
 
 

@@ -162,8 +162,13 @@ class Problem(ABC):
             ``truth_gap`` when the data carry their clean values).
         """
 
+    #: Channels measured anywhere in the data (a sensor bias needs its channel).
+    measured: set = set()
+
     def identifiable(self, name: str) -> bool:
         """Whether candidate ``name`` can move the predictions of this data at all.
+
+        A sensor bias needs its channel measured (:attr:`measured`).
 
         Parameters
         ----------
@@ -174,7 +179,9 @@ class Problem(ABC):
         -------
         bool
         """
-        return True
+        from .candidates import candidate_effects
+        return all(e.channel in self.measured for e in candidate_effects(name)
+                   if e.kind == "sensor")
 
     def not_identifiable(self, name: str) -> dict:
         """The score entry of a candidate that :meth:`identifiable` rejects.
@@ -189,8 +196,47 @@ class Problem(ABC):
         dict
             ``identifiable`` False, the scores None and a ``note``.
         """
+        from .candidates import candidate_effects
+        sensor = [e.channel for e in candidate_effects(name) if e.kind == "sensor"
+                  and e.channel not in self.measured]
+        why = (f"{name}: channel {', '.join(sensor)} is not measured" if sensor else
+               f"{name} does not move the predictions")
         return {"identifiable": False, "bic": None, "holdout_chi2": None, "gap": None,
-                "parameters": None, "note": f"{name} does not move the predictions"}
+                "parameters": None, "note": why}
+
+    def screen(self, fit, names) -> dict:
+        """Predicted chi2 drop of adding each of ``names`` to ``fit`` (the score test).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fitted model.
+        names : list of str
+            Single effects.
+
+        Returns
+        -------
+        dict
+            ``{name: drop}``; this default says nothing (every drop infinite).
+        """
+        return {n: float("inf") for n in names}
+
+    def equivalences(self, fit, names) -> list:
+        """Candidates that predict the same data as ``fit``'s effects (none by default).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fitted model with effects.
+        names : list of str
+            Every single-effect candidate.
+
+        Returns
+        -------
+        list of dict
+            See :func:`~samara_ctrl.discovery.structure.equivalences`.
+        """
+        return []
 
     def noise_model(self, fit):
         """The noise model from ``fit``'s residual, or None (not a time series).

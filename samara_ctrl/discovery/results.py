@@ -48,6 +48,10 @@ class FitResult(JSONResult):
     at_bound : list of dict
         Fitted parameters at (within ``AT_BOUND_TOL`` of) a bound of the
         search range: ``{"parameter", "estimate", "bound", "limit"}``.
+    stderr_robust : dict
+        Sandwich (Newey-West) standard errors by label, which assume neither
+        the model right nor the noise white (:mod:`~.structure`); empty
+        where not computed (steady rows, held-out folds).
     """
 
     name: str
@@ -62,6 +66,7 @@ class FitResult(JSONResult):
     message: str
     nuisance: list = field(default_factory=list, metadata={"json": False})
     at_bound: list = field(default_factory=list)
+    stderr_robust: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -71,7 +76,9 @@ class DiscoveryResult(JSONResult):
     Attributes
     ----------
     effect : str
-        Selected effect, or ``"none"``.
+        Selected effect, or ``"none"``; several effects are joined by ``+``.
+    effects : list of str
+        The named effects (empty for ``"none"``).
     verdict : str
         ``"explained"``, ``"partially explained"`` or ``"unexplained"``.
     verdict_text : str
@@ -89,12 +96,21 @@ class DiscoveryResult(JSONResult):
         Per channel ``{"sigma", "rho"}`` (AR(1); ``rho`` None for steady rows).
     indistinguishable_from : list of str
         Qualifying candidates the data cannot tell apart from ``effect``.
+    equivalences : list of dict
+        Pairs of the named (or best) effects and candidates that predict the
+        same outputs, with the unmeasured channels that would separate them
+        (:func:`~samara_ctrl.discovery.structure.equivalences`).
     at_bound : list of dict
         The selected fit's parameters at a bound of the search range.
     parameters : dict
-        ``{label: {"estimate", "stderr"}}`` of the selected fit.
+        ``{label: {"estimate", "stderr", "stderr_robust"}}`` of the selected fit
+        (``stderr_robust``: the sandwich, which does not assume the model right).
     effect_parameter : str or None
-        The model symbol the effect adds.
+        The model symbol(s) the effect(s) add (joined by ``+``).
+    calibration_shift : dict
+        ``f`` and ``cd0`` of the baseline and of the model with the effects,
+        and their change (also in robust standard errors): calibration and
+        discrepancy are confounded.
     correlation : dict
         Correlations of the selected fit's estimates.
     gap_before, gap_after : dict
@@ -113,7 +129,11 @@ class DiscoveryResult(JSONResult):
         ``"transient"`` or ``"steady"``.
     candidates : list of dict
         Per candidate: score, ``delta_bic``, ``holdout_improvement``, gap,
-        parameters, ``at_bound`` (and ``identifiable``/``note``).
+        parameters, ``at_bound`` (and ``identifiable``/``note``); models that
+        add an effect to a ``parent`` also the comparison with it; candidates
+        screened out by the score test their ``predicted_chi2_drop``.
+    path : list of dict
+        The forward selection: each stage's model and whether it was adequate.
     localisation : dict
         Where the baseline misses.
     elapsed_s : float
@@ -121,6 +141,7 @@ class DiscoveryResult(JSONResult):
     """
 
     effect: str
+    effects: list
     verdict: str
     verdict_text: str
     hypothesis: object
@@ -129,9 +150,11 @@ class DiscoveryResult(JSONResult):
     adequacy_rule: dict
     noise_model: dict
     indistinguishable_from: list
+    equivalences: list
     at_bound: list
     parameters: dict
     effect_parameter: object
+    calibration_shift: dict
     correlation: dict
     gap_before: dict
     gap_after: dict
@@ -142,5 +165,6 @@ class DiscoveryResult(JSONResult):
     selection_rule: dict
     data: str
     candidates: list
+    path: list
     localisation: dict
     elapsed_s: float

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["SELECTION_RULE", "Selection", "compare_to_baseline", "select", "bic",
-           "bic_profiled", "at_bound_caution"]
+__all__ = ["SELECTION_RULE", "Selection", "compare_to_baseline", "select", "select_added",
+           "bic", "bic_profiled", "at_bound_caution"]
 
 #: The selection rule, stated: a candidate must improve BOTH criteria.
 #: Two qualifying candidates are reported as indistinguishable when their
@@ -24,7 +24,8 @@ __all__ = ["SELECTION_RULE", "Selection", "compare_to_baseline", "select", "bic"
 #: BIC within ``indistinguishable_bic`` (less than "strong" evidence on the
 #: Kass-Raftery scale).
 SELECTION_RULE = {"delta_bic_max": -10.0, "holdout_improvement_min": 0.25,
-                  "indistinguishable_within": 0.10, "indistinguishable_bic": 6.0}
+                  "indistinguishable_within": 0.10, "indistinguishable_bic": 6.0,
+                  "added_excess_min": 0.25}
 
 
 def bic(chi2: float, k: int, n: int) -> float:
@@ -84,6 +85,24 @@ class Selection:
     verdict: str = ""
 
 
+#: Held-out chi2 within this (relative) are a tie: equivalent effects predict the same.
+_TIE = 1e-6
+
+
+def _ranked(ok: list, scores: dict) -> list:
+    """``ok`` by held-out chi2; exact ties (equivalent effects) in the registry's order."""
+    from samara_ctrl.plant.effects import EFFECT_NAMES
+    from .candidates import SEP
+    ok = sorted(ok, key=lambda n: scores[n]["holdout_chi2"])
+    if len(ok) > 1:
+        best = scores[ok[0]]["holdout_chi2"]
+        tied = [n for n in ok if scores[n]["holdout_chi2"] <= best * (1 + _TIE)]
+        first = min(tied, key=lambda n: [EFFECT_NAMES.index(e) for e in n.split(SEP)])
+        ok.remove(first)
+        ok.insert(0, first)
+    return ok
+
+
 def compare_to_baseline(scores: dict) -> None:
     """Add ``delta_bic`` and ``holdout_improvement`` (against ``none``) to every score.
 
@@ -95,7 +114,7 @@ def compare_to_baseline(scores: dict) -> None:
     """
     b = scores["none"]
     for sc in scores.values():
-        if sc.get("identifiable", True):
+        if sc.get("identifiable", True) and sc.get("bic") is not None:
             sc["delta_bic"] = sc["bic"] - b["bic"]
             sc["holdout_improvement"] = (1.0 - sc["holdout_chi2"] / b["holdout_chi2"]
                                          if b["holdout_chi2"] > 0 else 0.0)
@@ -120,7 +139,7 @@ def select(scores: dict, rule: dict = SELECTION_RULE) -> Selection:
     ok = [n for n, s in scores.items() if n != "none" and s.get("delta_bic") is not None
           and s["delta_bic"] < rule["delta_bic_max"]
           and s["holdout_improvement"] > rule["holdout_improvement_min"]]
-    ok.sort(key=lambda n: scores[n]["holdout_chi2"])
+    ok = _ranked(ok, scores)
     effect = ok[0] if ok else "none"
     same = []
     if len(ok) >= 2:
@@ -132,6 +151,75 @@ def select(scores: dict, rule: dict = SELECTION_RULE) -> Selection:
             and s.get("delta_bic") is not None
             and (s["delta_bic"] < 0 or s["holdout_improvement"] > 0.02)]
     return Selection(effect, same, _verdict(ok, weak, same, rule))
+
+
+def select_added(scores: dict, parent: str, names: list, rule: dict = SELECTION_RULE) -> Selection:
+    """Forward selection: the rule applied to models that add one effect to ``parent``.
+
+    A model ``parent+e`` qualifies when it beats ``parent`` on both criteria
+    and the baseline as well.  Against the parent: BIC lower by more than
+    ``-delta_bic_max``, and the held-out chi2 lower by more than
+    ``added_excess_min`` of the parent's *excess* over the noise (its
+    held-out chi2 minus the number of held-out values, the part a right model
+    removes) and by more than ``-delta_bic_max``.  (A relative improvement of
+    the whole chi2, the first stage's test, would demand of a second effect
+    more than the first left: after a first effect explains most of the
+    misfit the noise dominates the chi2.)  Forward selection is entered only
+    when the parent fails the adequacy test.
+    The comparison with the parent is stored in each score
+    (``delta_bic_vs_parent``, ``holdout_improvement_vs_parent``).
+
+    Parameters
+    ----------
+    scores : dict
+        As after :func:`compare_to_baseline`.
+    parent : str
+        The model selected so far.
+    names : list of str
+        The scored models that add one effect to it.
+    rule : dict, optional
+        Default :data:`SELECTION_RULE`.
+
+    Returns
+    -------
+    Selection
+        ``effect`` is the best qualifying model, or ``parent`` if none.
+    """
+    p = scores[parent]
+    ok = []
+    for n in names:
+        s = scores[n]
+        if s.get("bic") is None:
+            continue
+        s["parent"] = parent
+        s["delta_bic_vs_parent"] = s["bic"] - p["bic"]
+        s["holdout_improvement_vs_parent"] = (1.0 - s["holdout_chi2"] / p["holdout_chi2"]
+                                              if p["holdout_chi2"] > 0 else 0.0)
+        gain = p["holdout_chi2"] - s["holdout_chi2"]
+        excess = max(p["holdout_chi2"] - p.get("holdout_n", 0), 0.0)
+        s["excess_removed_vs_parent"] = gain / excess if excess > 0 else 0.0
+        if (s["delta_bic_vs_parent"] < rule["delta_bic_max"]
+                and gain > rule["added_excess_min"] * excess and gain > -rule["delta_bic_max"]
+                and s["delta_bic"] < rule["delta_bic_max"]
+                and s["holdout_improvement"] > rule["holdout_improvement_min"]):
+            ok.append(n)
+    ok = _ranked(ok, scores)
+    if not ok:
+        return Selection(parent, [], f"{parent} beats the baseline on held-out data and BIC; "
+                                     f"adding a further effect does not improve on it by the "
+                                     f"stated margins")
+    best, b = scores[ok[0]]["holdout_chi2"], scores[ok[0]]["bic"]
+    same = [n for n in ok[1:]
+            if scores[n]["holdout_chi2"] <= best * (1 + rule["indistinguishable_within"])
+            or abs(scores[n]["bic"] - b) < rule["indistinguishable_bic"]]
+    s = scores[ok[0]]
+    msg = (f"{ok[0]} beats the baseline, and {parent} alone (held-out chi2 "
+           f"{100 * s['holdout_improvement_vs_parent']:.0f} % lower, "
+           f"{100 * s['excess_removed_vs_parent']:.0f} % of its excess over the noise "
+           f"removed, delta BIC {s['delta_bic_vs_parent']:.0f}), on held-out data and BIC")
+    if same:
+        msg += f"; cannot be told apart from {', '.join(same)} on this data"
+    return Selection(ok[0], same, msg)
 
 
 def _verdict(ok, weak, same, rule):

@@ -136,6 +136,8 @@ class SteadyProblem(SteadyRows, Problem):
         bool
         """
         extra = candidate_effect(name)
+        if extra is not None and extra.kind == "sensor":
+            return False                  # sensor biases are tested on flights
         return extra is None or self.moves(extra, self.every)
 
     def fit(self, name, train=None) -> FitResult:
@@ -281,10 +283,13 @@ class SteadyProblem(SteadyRows, Problem):
         -------
         dict
         """
+        if candidate_effect(name).kind == "sensor":
+            note = f"{name}: sensor biases are tested on flights, not on steady rows"
+        else:
+            note = (f"{CANDIDATES[name]} does not move any equilibrium: not identifiable "
+                    f"from steady data")
         return {"identifiable": False, "bic": None, "holdout_chi2": None, "gap": None,
-                "parameters": None,
-                "note": f"{CANDIDATES[name]} does not move any equilibrium: not "
-                        f"identifiable from steady data"}
+                "parameters": None, "note": note}
 
     def noise_floor(self, final) -> dict:
         """The relative noise per channel (given), or the selected fit's scatter.

@@ -19,27 +19,31 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES
+from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES_WITH_POSITION
 from samara_ctrl.plant.effects import EFFECTS
 from samara_ctrl.plant.simulation import sensitivity_integrator
 
-from .candidates import bound_hits, fitted_symbols, search_bounds, tunable
+from .candidates import bound_hits, fitted_symbols, is_sensor, search_bounds, tunable
 from .noise import ar1_noise_model, noise_estimate, whitened_chi2
 from .prepared import prepare
-from .problem import Problem, equation_summary
+from .problem import Problem
 from .results import FitResult
+from .adequacy import localise_flights
+from .structure import equivalences_problem, robust_covariance, screen_problem
 from .selection import bic
 from .splitters import LeaveOneFlightOut, TimeSplit
 
 __all__ = ["TransientProblem", "noise_estimate", "PHASES"]
 
-#: Optimiser scale of each fitted initial-state offset (rad, rad/s, rad/s, m/s).
-_X0_SCALE = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5}
+#: Optimiser scale of each fitted initial-state offset (rad, rad/s, rad/s, m/s, rad, m).
+_X0_SCALE = {0: 0.3, 1: 5.0, 2: 30.0, 3: 0.5, 4: 1.0, 5: 0.1}
 #: Phases of a flight (label, start, end; s after the first sample).
 PHASES = (("first transient", 0.0, 0.4), ("settling", 0.4, 1.0), ("steady state", 1.0, np.inf))
 _FAIL = 1e3
 #: Input-kind effects (an updraft) and their neutral values, from the registry.
 _INPUT_NEUTRAL = {e.symbol: e.neutral for e in EFFECTS.values() if e.kind == "input"}
+#: Row of each channel in the integrator's state output.
+_CHANNEL_ROW = {c: i for i, c in enumerate(STATES_WITH_POSITION)}
 
 
 class TransientProblem(Problem):
@@ -74,6 +78,7 @@ class TransientProblem(Problem):
             self.splitter = TimeSplit(self.data[0].t)
             ((self.train, self.test),) = [([a], [b]) for a, b in self.splitter.split()]
         self.holdout = self.splitter.description
+        self.measured = {c for fd in self.data for c in fd.channels}
         self.predictions = {}
         self._residual_cache = {}
 
@@ -89,28 +94,43 @@ class TransientProblem(Problem):
         """
         return self.splitter.split()
 
-    def _simulate(self, fd, fit_names, values, nuis_values, sens=True):
-        """States and sensitivities at the flight's samples, or ``(None, None)``."""
+    def _simulate(self, fd, fit_names, values, nuis_values, sens=True, position=False):
+        """States (+ sensor biases) and sensitivities ``S[state, column, sample]`` (one
+        column per ``fit_names`` entry, a sensor bias 1 on its channel, and per fitted
+        initial state) at the samples, or ``(None, None)``; ``position`` adds phi, z."""
+        model_names = [n for n in fit_names if not is_sensor(n)]
         u = {"psi": fd.psi, "cd0": self.base.cd0_input(None), **_INPUT_NEUTRAL}
         u.update({k: v for k, v in values.items() if k in INPUTS})
         up = np.concatenate([[u[nm] for nm in INPUTS],
                              self.base.replace(**{k: v for k, v in values.items()
                                                   if k in PARAM_NAMES}).vector()])
-        x0 = fd.x0.copy()
+        wp = fd.with_position or position
+        x0 = np.zeros(6 if wp else 4)
+        x0[:fd.x0.size] = fd.x0
+        nuisance = tuple(fd.nuisance) + ((4, 5) if position and not fd.with_position else ())
         for i, v in zip(fd.nuisance, nuis_values):
             x0[i] += v
-        names, nuis = (tuple(fit_names), fd.nuisance) if sens else ((), ())
+        names, nuis = (tuple(model_names), nuisance) if sens else ((), ())
         F = sensitivity_integrator(tuple(fd.t), names, nuis, n_nodes=self.n_nodes,
-                                   with_position=fd.with_position)
+                                   with_position=wp)
         try:
             out = F(x0, up)
         except RuntimeError:
             return None, None
-        X = np.asarray(out[0])
+        X = np.array(out[0])
+        for n, v in values.items():
+            if is_sensor(n):
+                X[_CHANNEL_ROW[tunable(n).channel]] += v
         if not sens:
             return X, None
-        ncol = len(names) + len(nuis)
-        return X, np.asarray(out[1]).reshape(ncol, x0.size, -1).transpose(1, 0, 2)
+        S = np.zeros((x0.size, len(fit_names) + len(nuis), X.shape[1]))
+        model_cols = [c for c, n in enumerate(fit_names) if not is_sensor(n)]
+        S[:, model_cols + list(range(len(fit_names), S.shape[1])), :] = np.asarray(
+            out[1]).reshape(len(names) + len(nuis), x0.size, -1).transpose(1, 0, 2)
+        for c, n in enumerate(fit_names):
+            if is_sensor(n):
+                S[_CHANNEL_ROW[tunable(n).channel], c, :] = 1.0
+        return X, S
 
     def fit(self, name, train=None, init=None) -> FitResult:
         """Least squares of candidate ``name`` over the flights ``train``.
@@ -137,21 +157,16 @@ class TransientProblem(Problem):
         ng = len(names)
         nuis_sizes = [len(fd.nuisance) for fd in data]
         tun = [tunable(n) for n in names]
-        start = [self.base.f, self.base.cd0] + ([tun[-1].neutral] if ng > 2 else [])
+        start = [self.base.f, self.base.cd0] + [t.neutral for t in tun[2:]]
         g_scale = np.array([t.optimiser_scale(self.base) for t in tun])
         bounds = [search_bounds(t, self.base) for t in tun]
-        z0 = [np.asarray(start) / g_scale]
-        lb = [np.array([b[0] for b in bounds]) / g_scale]
-        ub = [np.array([b[1] for b in bounds]) / g_scale]
-        for fd in data:
-            for i in fd.nuisance:
-                z0.append([0.0])
-                lb.append([-np.inf])
-                ub.append([np.inf])
-        z0, lb, ub = np.concatenate(z0), np.concatenate(lb), np.concatenate(ub)
+        n_nu = sum(nuis_sizes)
+        z0 = np.concatenate([np.asarray(start) / g_scale, np.zeros(n_nu)])
+        lb = np.concatenate([np.array([b[0] for b in bounds]) / g_scale, np.full(n_nu, -np.inf)])
+        ub = np.concatenate([np.array([b[1] for b in bounds]) / g_scale, np.full(n_nu, np.inf)])
         if init is not None:
             vals0, nus0 = init
-            z0[:ng] = np.array([vals0[n] for n in names]) / g_scale
+            z0[:ng] = [vals0[n] / g if n in vals0 else z for n, g, z in zip(names, g_scale, z0)]
             off = ng
             for fd, nv in zip(data, nus0):
                 for j, i in enumerate(fd.nuisance):
@@ -160,7 +175,7 @@ class TransientProblem(Problem):
         z0 = np.clip(z0, lb + 1e-9, ub - 1e-9)
         # a warm-started fold needs its cost to ~1e-6 (held-out chi2 to a fraction of one
         # unit); the all-data fit gives the estimates and BIC and is solved tighter
-        tol = 1e-6 if init is not None else 1e-9
+        tol = 1e-6 if train is not None else 1e-9
         cache = {}
 
         def unpack(z):
@@ -210,7 +225,7 @@ class TransientProblem(Problem):
                     rs.append(r)
                     js.append(J)
                 off += m
-            out = (np.concatenate(rs), np.vstack(js))
+            out = (np.concatenate(rs), np.vstack(js), [x.size for x in rs])
             cache.clear()
             cache[key] = out
             return out
@@ -220,15 +235,18 @@ class TransientProblem(Problem):
         sol = least_squares(residual_only, z0, jac=lambda z: evaluate(z)[1],
                             bounds=(lb, ub), method="trf", x_scale="jac", max_nfev=60,
                             xtol=tol, ftol=tol)
-        r, J = evaluate(sol.x)
+        r, J, segs = evaluate(sol.x)
         chi2 = float(r @ r)
         n, k = r.size, sol.x.size
         vals, nu = unpack(sol.x)
-        # covariance of the global parameters (scaled by chi2/dof when > 1)
+        # covariance of the global parameters (scaled by chi2/dof when > 1), and the
+        # sandwich that assumes neither the model nor white noise (:mod:`.structure`)
         try:
             cov = np.linalg.pinv(J.T @ J) * max(1.0, chi2 / max(n - k, 1))
+            rob = (np.sqrt(np.maximum(np.diag(robust_covariance(J, r, segs))[:ng], 0))
+                   * g_scale if train is None else np.full(ng, np.nan))
         except np.linalg.LinAlgError:
-            cov = np.full((k, k), np.nan)
+            cov, rob = np.full((k, k), np.nan), np.full(ng, np.nan)
         sd = np.sqrt(np.maximum(np.diag(cov)[:ng], 0)) * g_scale
         corr = {}
         for a in range(ng):
@@ -238,7 +256,40 @@ class TransientProblem(Problem):
         hits = bound_hits(names, [vals[nm] for nm in names], bounds)
         return FitResult(name, {kk: float(v) for kk, v in vals.items()},
                          {nm: float(s) for nm, s in zip(names, sd)}, corr, chi2, n, k,
-                         bic(chi2, k, n), bool(sol.success), sol.message, nu, hits)
+                         bic(chi2, k, n), bool(sol.success), sol.message, nu, hits,
+                         {nm: float(s) for nm, s in zip(names, rob)})
+
+    def screen(self, fit, names) -> dict:
+        """The score test of ``names`` added to ``fit`` (:func:`~.structure.screen_problem`).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fitted model.
+        names : list of str
+            Single effects.
+
+        Returns
+        -------
+        dict
+        """
+        return screen_problem(self, fit, names)
+
+    def equivalences(self, fit, names) -> list:
+        """Exact equivalences of ``fit``'s effects (:func:`~.structure.equivalences_problem`).
+
+        Parameters
+        ----------
+        fit : FitResult
+            A fitted model with effects.
+        names : list of str
+            Every single-effect candidate.
+
+        Returns
+        -------
+        list of dict
+        """
+        return equivalences_problem(self, fit, names)
 
     def residuals(self, fit, test=None) -> list:
         """Per-flight, per-channel residual arrays (model - data) of a fitted model.
@@ -357,7 +408,8 @@ class TransientProblem(Problem):
         self.predictions[name] = res
         chi2_ho = float(sum(np.sum((r[m] / fd.sigma[c]) ** 2) for rr, fd, m in
                             zip(res, self.data, self.test) for c, r in rr.items()))
-        out = {"bic": fit.bic, "holdout_chi2": chi2_ho, "gap": self.gap(res),
+        n_ho = sum(int(m.sum()) for rr, m in zip(res, self.test) for _ in rr)
+        out = {"bic": fit.bic, "holdout_chi2": chi2_ho, "holdout_n": n_ho, "gap": self.gap(res),
                "parameters": fit.parameters}
         if self._has_truth():
             # model - clean signal = (model - data) + (data - truth)
@@ -429,32 +481,9 @@ class TransientProblem(Problem):
         Returns
         -------
         dict
+            See :func:`~.adequacy.localise_flights`.
         """
-        masks = self.train
-        res = self.residuals(fit)
-        self.localisation_residuals = res
-        chan = {}
-        for rr, fd, m in zip(res, self.data, masks):
-            for c, r in rr.items():
-                chan.setdefault(c, []).append(r[m] / fd.sigma[c])
-        channels = {c: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for c, v in chan.items()}
-        phases = {}
-        for label, a, b in PHASES:
-            vals = []
-            for rr, fd, m in zip(res, self.data, masks):
-                tt = fd.t - fd.t[0]
-                sel = m & (tt >= a) & (tt < b)
-                for c, r in rr.items():
-                    vals.append(r[sel] / fd.sigma[c])
-            v = np.concatenate(vals) if vals else np.array([])
-            phases[label] = float(np.sqrt(np.mean(v ** 2))) if v.size else None
-        equations, worst = equation_summary(channels)
-        return {"unit": "RMS of the baseline residual / noise RMS (1 = at the noise floor)",
-                "channels": channels, "phases": phases, "equations": equations,
-                "worst_channel": max(channels, key=channels.get),
-                "worst_phase": max((p for p in phases if phases[p] is not None),
-                                   key=lambda p: phases[p]),
-                "worst_equation": worst}
+        return localise_flights(self, fit)
 
     def truth_gap(self, scores, effect):
         """``{"before", "after"}`` gaps against the clean signal, or None.

@@ -106,8 +106,9 @@ DEFAULT_X0 = (math.radians(45.0), 0.175, 4.0 * 2.0 * math.pi, -0.4)
 
 #: Model inputs that input-kind effects set, at their neutral values (``{"w": 0.0}``).
 _NEUTRAL_INPUTS = {e.symbol: e.neutral for e in _REGISTRY.values() if e.kind == "input"}
-#: Range of a valid size, by the symbol the effect sets (bounds for :func:`real`).
-_SIZE_RANGE = {"k_lev": {"gt": 0.0}, "cds": {"ge": 0.0}, "m_a": {"ge": 0.0}}
+#: Range of a valid size, by the symbol the effect sets (bounds for :func:`real`), from
+#: the registry's physical ranges (every size is a positive multiple of its value).
+_SIZE_RANGE = {e.symbol: {e.valid[0]: e.valid[1]} for e in _REGISTRY.values() if e.valid}
 
 
 def effect_parameters(spec, effect: str, size=None, *, psi: float = 0.0, cd0=None) -> dict:
@@ -163,22 +164,25 @@ def effect_parameters(spec, effect: str, size=None, *, psi: float = 0.0, cd0=Non
 
 
 def _split(extra):
-    """``effect_parameters``' dict as (model parameters, model inputs with neutral defaults)."""
-    kinds = {e.symbol: e.kind for e in _REGISTRY.values()}
-    params = {k: v for k, v in extra.items() if kinds[k] == "parameter"}
-    inputs = {**_NEUTRAL_INPUTS, **{k: v for k, v in extra.items() if kinds[k] == "input"}}
-    return params, inputs
+    """``effect_parameters``' dict as (model parameters, model inputs with neutral
+    defaults, sensor biases by channel)."""
+    kinds = {e.symbol: e for e in _REGISTRY.values()}
+    params = {k: v for k, v in extra.items() if kinds[k].kind == "parameter"}
+    inputs = {**_NEUTRAL_INPUTS, **{k: v for k, v in extra.items() if kinds[k].kind == "input"}}
+    biases = {kinds[k].channel: v for k, v in extra.items() if kinds[k].kind == "sensor"}
+    return params, inputs, biases
 
 
 def _clean(p, effect, size, t, x0, psi, cd0, with_position):
+    """The measured quantities without noise (a sensor bias is part of the measurement)."""
     extra = effect_parameters(p, effect, size, psi=psi, cd0=cd0)
-    model_params, inputs = _split(extra)
+    model_params, inputs, biases = _split(extra)
     pe = p.replace(**model_params) if model_params else p
     resp = simulate(pe, t_eval=t, x0=x0, psi=psi, cd0=cd0, with_position=with_position,
                     **inputs)
     names = STATES_WITH_POSITION if with_position else STATES
     states = np.asarray(resp.states)
-    return {k: states[i] for i, k in enumerate(names)}, extra
+    return {k: states[i] + biases.get(k, 0.0) for i, k in enumerate(names)}, extra
 
 
 def _setup(spec, t_end, rate_hz, x0, with_position):
@@ -260,7 +264,8 @@ def generate_flight(spec, effect: str = "none", size=None, *, t_end: float = 1.5
     Returns
     -------
     Flight
-        Noisy ``channels``; ``truth`` holds every clean state; ``metadata``
+        Noisy ``channels``; ``truth`` every clean measured quantity (a sensor
+        bias included, no noise); ``metadata``
         the specimen, effect, size, its unit, the model parameter it set,
         noise, noise std per channel, rate, seed, true x0 and dropped
         channels.  ``source`` does not name the effect.
@@ -413,11 +418,12 @@ def generate_steady(spec, effect: str = "none", size=None, *, psi=(0.0,), noise:
     # one physical effect for every row: a seed_drag size is converted to C_d S at the
     # psi = 0 trim sink speed, not row by row
     extra = effect_parameters(p, effect, size, psi=0.0, cd0=cd0)
-    model_params, inputs = _split(extra)
+    model_params, inputs, biases = _split(extra)
     for k, ps in enumerate(psi):
         pe = p.replace(**model_params)
         tr = trim(pe, float(ps), cd0, **inputs)
-        clean = {"theta": float(tr.x[0]), "phi_dot": float(tr.x[2]), "v0": float(tr.x[3])}
+        clean = {c: float(tr.x[i]) + biases.get(c, 0.0) for c, i in
+                 (("theta", 0), ("phi_dot", 2), ("v0", 3))}
         noisy = {c: v * (1.0 + noise * rng.standard_normal()) for c, v in clean.items()}
         rows.append(Flight(t=None, channels={c: v for c, v in noisy.items() if c not in drop},
                            inputs={"psi": float(ps)}, source=f"generated:{p.name}:row{k}",

@@ -36,7 +36,11 @@ def test_names_the_hidden_effect_and_shrinks_the_gap(effect, seed):
     """Every candidate (and none) over two noise seeds, 1 % noise, default sizes."""
     d = discover(effect, seed=seed)
     r = d.report()
-    assert r["effect"] == effect, r["verdict_text"]
+    # an effect with an exact equivalent (a v0 sensor bias and an updraft) may be named by
+    # its equivalent, the equivalence being reported
+    equivalent = {frozenset(q["effects"]) for q in r["equivalences"]}
+    assert r["effect"] == effect or frozenset((r["effect"], effect)) in equivalent, \
+        r["verdict_text"]
     g = r["gap_vs_truth"]
     if effect != "none":
         assert g["before"]["all"] / g["after"]["all"] >= 5.0      # issue: >= 5x at default size
