@@ -118,6 +118,11 @@ def parameter_rows(prm: dict) -> list:
     return rows
 
 
+def _relative(v: float) -> str:
+    """``+0.894``; a small non-zero value in exponent form (``+1.5e-06``), never ``+0.000``."""
+    return f"{v:+.2e}" if v != 0 and abs(v) < 5e-4 else f"{v:+.3f}"
+
+
 def criteria_rows(d: dict) -> list:
     """Rows of the criteria table, a psi = 0 argument at psi != 0 marked :data:`NA_HOLDS`.
 
@@ -136,7 +141,7 @@ def criteria_rows(d: dict) -> list:
         holds = ("yes" if c["holds"] else "NO") if c.get("applies", True) else NA_HOLDS
         rows.append([k, c["equation"], c["statement"],
                      _ROLE_LABEL.get(c.get("role", ""), c.get("role", "")), holds,
-                     f"{c['margin']:.4g}", _criterion_unit(k, d), f"{c['relative']:+.3f}"])
+                     f"{c['margin']:.4g}", _criterion_unit(k, d), _relative(c["relative"])])
     return rows
 
 

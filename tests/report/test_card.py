@@ -60,10 +60,19 @@ def _table(page: str, heading: str):
 # ----------------------------------------------------------------------
 # 1. the card on the first screen
 # ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def psi17_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("card17")
+    write_report("norberg", out, psi=math.radians(-17.0), cd0=4e-4)
+    return out
+
+
 @needs_chromium
-def test_summary_card_is_in_the_first_1000_px(nominal, tmp_path):
+@pytest.mark.parametrize("which", ["nominal", "psi17_dir"])
+def test_summary_card_is_in_the_first_1000_px(which, request, tmp_path):
     assert CHROMIUM, "chromium must be installed in CI (.ci/run installs it)"
-    url = (nominal / "report.html").as_uri()
+    folder = request.getfixturevalue(which)
+    url = (folder / "report.html").as_uri()
     dom = _chromium(url, tmp_path, "--window-size=1280,1000", "--dump-dom")
     geo = {k: re.search(rf'data-{k}="([^"]+)"', dom)[1] for k in
            ("card-top", "card-bottom", "viewport")}
@@ -74,9 +83,11 @@ def test_summary_card_is_in_the_first_1000_px(nominal, tmp_path):
     assert 0 < top < bottom <= 1000, geo
     card = dom[dom.index("id=\"summary-card\""):].split("</section>", 1)[0]
     for needle in ("STABLE", "Dominant eigenvalue", "1/s", "damping ratio", "ms",
-                   "Deciding margins", "Binding C_D0 bound", "Eq. 44", "Operating point",
-                   "norberg", "ψ = 0°", "rev/s"):
+                   "Deciding margins", "Binding C_D0 bound", "Eq. 26", "Operating point",
+                   "norberg", "rev/s", "ψ = 0 argument"):
         assert needle in card, needle
+    assert ("ψ = 0°" in card) == (which == "nominal")
+    assert ("not a stability test" in card) == (which != "nominal")
     # without relying on the script: the card's border (top and bottom edges) is in the
     # 1280 x 1000 screenshot
     from PIL import Image
