@@ -65,7 +65,9 @@ stall_cap         out_of_library       ``C_L`` smoothly capped at ``C_L,max``
                                        (``C_L / (1 + (|C_L|/C_L,max)^8)^(1/8)``)
 pitch_damping     out_of_library       pitch torque ``-c theta_dot``
                                        (``theta_ddot -= d theta_dot``, d = c/I)
-theta_bias        out_of_library       measured theta = theta + b
+theta_bias        theta_bias           measured theta = theta + b (the toolbox's
+                                       sensor bias ``theta_bias``, family
+                                       sensor_bias)
 v0_bias           equivalent:updraft   measured v0 = v0 + b (identical outputs to
                                        an updraft w = b: the states other than v0
                                        see only v0 - w)
@@ -87,10 +89,97 @@ turns one into 3 flights of 1.5 s at 100 Hz from different release states;
 :func:`samara_ctrl.flightdata.read_data_csv`) and ``truth.json``.  Every
 dataset carries its ground truth: ``family``, ``form``, ``size``, the
 ``expected_verdicts`` an adequate method may give (``explained``,
-``partially explained``, ``unexplained``), and ``snr`` (the effect's
-per-sample signature over the noise, the largest channel's
-``RMS(y_effect - y_none) / sigma``) with ``detectable`` (``snr >= 1``;
-below it ``none`` is also an acceptable answer).
+``partially explained``, ``unexplained``), the signal-to-noise figures
+below and ``detectable`` (below the limit ``none`` is also an acceptable
+answer; ``None`` for the ``none`` form).
+
+Signal to noise: ``snr`` and ``snr_recal``
+------------------------------------------
+``snr`` (raw) is the largest channel's ``RMS(y_effect - y_none) / sigma``
+(clean outputs).  It overstates what a discovery can see: before it calls
+anything a missing effect, the workflow recalibrates ``f`` and ``C_D0``
+(shared by the flights) and refits each flight's 4 initial states, and that
+absorbs most of some signatures (a 0.3-1.5 deg roll offset with ``snr``
+0.5-11.5 keeps ``snr_recal`` 0.05-1.1).
+
+``snr_recal`` is what is left: the RMS per sample (over all samples of all
+channels of all flights, each divided by its ``sigma``) of the part of the
+clean ``d = y_effect - y_none`` that the NO-EFFECT model of this module
+cannot absorb by refitting ``theta = (f, C_D0, x0_1, ..., x0_F)`` (2 + 4 F
+= 14 values) by weighted least squares.  No toolbox code is used:
+
+1. the Jacobian ``dy/dtheta`` of the no-effect model at the true values, by
+   forward differences (relative step 1e-4) in ONE batched integration
+   (:func:`simulate_batch`, DOP853, rtol 1e-8: the members share the steps,
+   so the differences carry no integration noise), on a 32-cell copy of the
+   model (only DIFFERENCES of it are used, whose quadrature error is ~1e-4
+   of the difference; ``d`` itself is from the full 160-cell integrations
+   that make the data);
+2. ``snr_recal_linear``: the whitened ``d`` projected onto the orthogonal
+   complement of the whitened Jacobian (the linearised refit);
+3. ``snr_recal``: the nonlinear refit, frozen-Jacobian Gauss-Newton steps
+   from the true values (at most 3, step halving, ``f`` and ``C_D0`` kept
+   >= 0.1 x nominal, iterates at rtol 1e-7); where it stays > 1.1 x the
+   linearised value (strongly nonlinear: only signals far above the limit)
+   up to 4 re-linearised Gauss-Newton steps.  It is the residual of a fit
+   actually reached, so an upper bound of the least-squares minimum.
+   Checked against :func:`scipy.optimize.least_squares` (TRF, full model,
+   rtol 1e-9) on 6 datasets: 0.196 / 0.196, 0.754 / 0.754, 0.934 / 0.934,
+   1.836 / 1.820, 7.838 / 7.829, 12.026 / 12.009 (this / least_squares);
+   the linearised value alone is within ~10 % up to ``snr_recal`` ~ 5.
+
+``snr_recal_channels`` is the same residual's RMS per channel.
+
+"Divided by its sigma" is the noise model's metric: for white noise the
+residual over ``sigma``; for AR(1) noise the PREWHITENED residual, ``u_0 =
+e_0 / sigma``, ``u_t = (e_t - rho e_{t-1}) / (sigma sqrt(1 - rho^2))``
+(independent N(0, 1) under the noise model), in which the refit is also
+weighted: the toolbox's chi2, BIC and held-out scores use that (its
+``discovery.noise.whiten``), and only there does ``chi2/N = 1 + s^2`` hold.
+A smooth signature loses much of its weight under prewhitening (a constant
+keeps ``sqrt((1 - rho) / (1 + rho))``, 0.16-0.33 for rho 0.95-0.8; the
+benchmark's AR(1) datasets keep 0.3-1.1).  ``snr_recal_iid`` (AR(1)
+datasets only) is the value in the white-noise metric, for reference.
+
+Detection rule (from the toolbox's ``SELECTION_RULE``)
+-------------------------------------------------------
+A candidate must reduce the held-out chi2 by > 25 % AND the BIC by > 10.
+With the noise level known, a recalibrated signal of RMS ``s`` per sample
+(noise units) gives ``chi2/N = 1 + s^2`` without the effect and ``1`` with
+it, a relative reduction ``s^2 / (1 + s^2) > 0.25`` iff ``s > 1/sqrt(3) =
+0.577``.  The BIC condition (``-N s^2 + k ln N < -10``, N = 3 x 4 x 151 =
+1812 samples, k = 1) needs only ``s > 0.1``: the held-out test binds.  The
+benchmark takes a margin for the held-out folds (a fraction of the samples,
+over which the signature is not spread evenly) and for the noise level
+being estimated, not known::
+
+    detectable = snr_recal >= DETECTION_LIMIT = 0.75   (reduction 0.36)
+
+Two-effect forms: ``snr_recal`` and ``detectable`` are the PAIR's.
+``snr_recal_each[family]`` is one effect ON TOP OF the other: the pair's
+signal less the other effect's own, after refitting f, C_D0, the initial
+states AND the other effect's size (one secant column ``(y_other - y_none)
+/ size``); ``detectable_each[family] = snr_recal_each >= 0.75`` (the second
+effect is detectable only if it is detectable on top of the first).  The
+toolbox's own test of an ADDED effect (``added_excess_min``: remove > 25 %
+of the parent's held-out excess over the noise and > 10 of chi2) is looser
+(``N s^2 > 10``, ``s > 0.07`` with the noise known, but an error ``eps`` in
+the estimated chi2/N adds ``eps N`` to the excess); the benchmark keeps
+0.75, the conservative side: a second effect below it is not counted as a
+miss.
+``snr_recal_each_linear`` is its linearised value and ``snr_recal_alone``
+each effect by itself after the no-effect refit.  The measurement biases
+(``v0_bias``, ``theta_bias``) use the same definition (``d`` = the bias,
+constant in one channel).  :func:`snr_table` / :func:`format_snr_table`
+give the distribution by form and size (``python
+benchmarks/independent_flights.py`` prints it for the 151 cases).
+
+Cost (measured, one core, BLAS 1 thread, the 151 cases): the refit takes
+0.45 s per dataset on average (0.3 s for the data themselves, so 0.74 s in
+all; 112 s for the 151), at most ~2 s (two-effect and AR(1) datasets;
+``none`` costs nothing).  One batched integration for the Jacobian, one per
+Gauss-Newton step for all refits of a dataset together; cached by case
+within a run.
 
 The same seed gives the same datasets (``numpy.random.default_rng``).
 """
@@ -105,9 +194,9 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["N_NODES", "CHANNELS", "FORMS", "FAMILY", "rhs", "simulate_states", "make_dataset",
-           "benchmark_cases", "write_dataset", "ar1_noise", "trim_sink_speed",
-           "CASE2_X0", "SPECIMENS"]
+__all__ = ["N_NODES", "CHANNELS", "FORMS", "FAMILY", "rhs", "simulate_states", "simulate_batch",
+           "make_dataset", "benchmark_cases", "write_dataset", "ar1_noise", "trim_sink_speed",
+           "CASE2_X0", "SPECIMENS", "DETECTION_LIMIT", "snr_table", "format_snr_table"]
 
 #: Midpoint-rule cells along the span (the toolbox: 12-node Gauss-Legendre).
 N_NODES = 160
@@ -126,7 +215,7 @@ FAMILY = {
     "updraft": "updraft", "roll_offset": "roll_offset", "added_mass": "added_mass",
     "seed_drag_linquad": "seed_drag",
     "tip_loss": "out_of_library", "stall_cap": "out_of_library",
-    "pitch_damping": "out_of_library", "theta_bias": "out_of_library",
+    "pitch_damping": "out_of_library", "theta_bias": "theta_bias",
     "v0_bias": "equivalent:updraft",
     "lev_updraft": "two_effects:lev_lift+updraft",
     "massroll": "two_effects:added_mass+roll_offset",
@@ -172,7 +261,10 @@ def rhs(t, x, p, psi=0.0, cd0=None, eff=None, r=None, h=None):
     t : float
         Time (unused: constant inputs).
     x : array_like
-        ``(theta, theta_dot, phi_dot, v0)``.
+        ``(theta, theta_dot, phi_dot, v0)``, shape ``(4,)``, or a batch of
+        ``K`` states, shape ``(4, K)`` or flattened (then ``p["f"]``,
+        ``psi``, ``cd0`` and the values of ``eff`` may be arrays of shape
+        ``(K,)``: one value per batch member).
     p : dict
         Specimen values (mass, radius, chord, f, cd0, r0, rf, rho, g).
     psi, cd0 : float
@@ -184,16 +276,35 @@ def rhs(t, x, p, psi=0.0, cd0=None, eff=None, r=None, h=None):
         drag, N s/m and N s^2/m^2).
     r, h : array, float, optional
         Quadrature nodes and cell width (default from ``p``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``dx/dt``, the shape of ``x``.
     """
     eff = eff or {}
     if r is None:
         r, h = _nodes(p)
-    theta, theta_dot, phi_dot, v0 = x
+    batch = np.ndim(x) == 2 or np.size(x) != 4
+    if batch:
+        # the same equations on columns: every state is (K, 1), r is (n,), loads (K, n)
+        xb = np.asarray(x, dtype=float).reshape(4, -1)
+        theta, theta_dot, phi_dot, v0 = (xb[i][:, None] for i in range(4))
+        cos, sin, fabs = np.cos, np.sin, np.abs
+        eff = {k: np.asarray(v, dtype=float).reshape(-1, 1) if np.ndim(v) else v
+               for k, v in eff.items()}
+        if np.ndim(psi):
+            psi = np.asarray(psi, dtype=float).reshape(-1, 1)
+    else:
+        theta, theta_dot, phi_dot, v0 = (float(v) for v in x)
+        cos, sin, fabs = math.cos, math.sin, abs
     psi = psi + eff.get("psi0", 0.0)
     cd0 = p["cd0"] if cd0 is None else cd0
+    if batch and np.ndim(cd0):
+        cd0 = np.asarray(cd0, dtype=float).reshape(-1, 1)
     v = v0 - eff.get("w", 0.0)
     R = p["radius"]
-    cth, sth = math.cos(theta), math.sin(theta)
+    cth, sth = cos(theta), sin(theta)
     pp = r * phi_dot * cth
     qq = v * cth + r * theta_dot
     u2 = pp * pp + qq * qq
@@ -217,13 +328,16 @@ def rhs(t, x, p, psi=0.0, cd0=None, eff=None, r=None, h=None):
     qd = 0.5 * p["rho"] * p["chord"] * u2
     dfy = qd * (sa * cl_lift - ca * cd)
     dfz = qd * (ca * cl_lift + sa * cd)
-    fy = h * dfy.sum()
-    fz = h * dfz.sum()
-    mz = h * (r * dfy).sum()
-    my = -h * (r * dfz).sum()
+    fy = h * dfy.sum(axis=-1, keepdims=batch)
+    fz = h * dfz.sum(axis=-1, keepdims=batch)
+    mz = h * (r * dfy).sum(axis=-1, keepdims=batch)
+    my = -h * (r * dfz).sum(axis=-1, keepdims=batch)
     m = p["mass"]
-    inertia = p["f"] * m * R * R / 3.0
-    cps, sps = math.cos(psi), math.sin(psi)
+    f = p["f"]
+    if batch and np.ndim(f):
+        f = np.asarray(f, dtype=float).reshape(-1, 1)
+    inertia = f * m * R * R / 3.0
+    cps, sps = cos(psi), sin(psi)
     # Eq. 11 as a 2x2 linear system A [theta_ddot, phi_ddot] = c, Cramer's rule
     a11, a12 = cps, -cth * sps
     a21, a22 = sps, cth * cps
@@ -232,9 +346,12 @@ def rhs(t, x, p, psi=0.0, cd0=None, eff=None, r=None, h=None):
     det = a11 * a22 - a12 * a21
     theta_ddot = (c1 * a22 - a12 * c2) / det
     phi_ddot = (a11 * c2 - a21 * c1) / det
-    theta_ddot -= eff.get("pitch_d", 0.0) * theta_dot
-    seed = -(eff.get("b1", 0.0) * v + eff.get("b2", 0.0) * v * abs(v))
+    theta_ddot = theta_ddot - eff.get("pitch_d", 0.0) * theta_dot
+    seed = -(eff.get("b1", 0.0) * v + eff.get("b2", 0.0) * v * fabs(v))
     v0_dot = (-m * p["g"] + cth * (fy * sps + fz * cps) + seed) / (m + eff.get("m_a", 0.0))
+    if batch:
+        return np.concatenate([theta_dot, theta_ddot, phi_ddot, v0_dot], axis=1).T.reshape(
+            np.shape(x))
     return np.array([theta_dot, theta_ddot, phi_ddot, v0_dot])
 
 
@@ -256,6 +373,64 @@ def simulate_states(p, t, x0, *, psi=0.0, cd0=None, eff=None, n_nodes=N_NODES,
     if np.any(np.abs(sol.y[0]) >= math.pi / 2):
         raise RuntimeError(f"independent model: |theta| reached 90 deg from x0={list(x0)}")
     return sol.y
+
+
+#: |theta| at which a batched integration stops (and fails): 85 deg.
+_THETA_STOP = math.radians(85.0)
+
+
+def simulate_batch(p, t, x0s, *, f=None, cd0=None, psi=0.0, eff=None, n_nodes=N_NODES,
+                   rtol=1e-8, atol=1e-9):
+    """States (K x 4 x len(t)) of ``K`` flights integrated as ONE system.
+
+    The members share the integrator's steps (DOP853), so the differences
+    between members (finite differences, refits) carry almost no integration
+    noise; one call costs about as much as 3-5 single flights.
+
+    Parameters
+    ----------
+    p : str or dict
+        Specimen name or values.
+    t : array_like
+        Output times (from the release).
+    x0s : array_like
+        ``(K, 4)`` release states.
+    f, cd0 : float or array_like, optional
+        Inertia factor and profile drag, one value or one per member
+        (default the specimen's).
+    psi : float
+        Roll input.
+    eff : dict, optional
+        Dynamic effect (as :func:`rhs`), the same for every member.
+    rtol, atol : float
+        Tolerances of the (shared) error control.
+
+    Raises
+    ------
+    RuntimeError
+        If the integration fails or a member's |theta| reaches 85 deg.
+    """
+    if isinstance(p, str):
+        p = dict(specimen_values(p))
+    else:
+        p = dict(p)
+    if f is not None:
+        p["f"] = f
+    r, h = _nodes(p, n_nodes)
+    t = np.asarray(t, dtype=float)
+    x0s = np.asarray(x0s, dtype=float).reshape(-1, 4)
+    k = x0s.shape[0]
+    def steep(_t, y, *_args):                 # stop at once when a member pitches past 85 deg
+        return _THETA_STOP - np.max(np.abs(y[:k]))
+    steep.terminal = True
+    sol = solve_ivp(rhs, (t[0], t[-1]), x0s.T.ravel(), method="DOP853", t_eval=t,
+                    rtol=rtol, atol=atol, args=(p, psi, cd0, eff, r, h), events=steep)
+    if sol.status == 1:
+        raise RuntimeError(f"independent model (batch of {k}): |theta| reached 85 deg")
+    if not sol.success or sol.y.shape[1] != t.size or not np.all(np.isfinite(sol.y)):
+        raise RuntimeError(f"independent model (batch of {k}) failed: {sol.message}")
+    y = sol.y.reshape(4, k, t.size).transpose(1, 0, 2)
+    return y
 
 
 @functools.lru_cache(maxsize=None)
@@ -342,6 +517,281 @@ def _expected(form):
     return exp
 
 
+# --------------------------------------------------------------------------
+# what the no-effect model cannot absorb (snr_recal)
+# --------------------------------------------------------------------------
+#: ``detectable = snr_recal >= DETECTION_LIMIT`` (derivation: module docstring).
+DETECTION_LIMIT = 0.75
+#: Spanwise cells of the refit's model.  The refit only ever uses
+#: DIFFERENCES of this model (sensitivities, and the change of the outputs
+#: along the refit), whose quadrature error is ~1e-4 of the difference; the
+#: signal itself (``y_effect - y_none``) comes from the full model.
+_RECAL_NODES = 32
+#: Relative finite-difference step of the refit Jacobian, and the floors of
+#: the initial-state steps (rad, rad/s, rad/s, m/s).
+_FD_REL = 1e-4
+_X0_FLOOR = (0.1, 0.1, 1.0, 0.1)
+#: Tolerances of the refit's batched integrations (shared steps, DOP853): the
+#: Jacobian's, and the Gauss-Newton iterates' (their error, < 1e-2 sigma, is
+#: far below the detection limit).
+_RECAL_RTOL, _RECAL_ATOL = 1e-8, 1e-9
+_ITER_RTOL, _ITER_ATOL = 1e-7, 1e-8
+#: Frozen-Jacobian Gauss-Newton (chord) iterations of the nonlinear refit,
+#: then at most this many re-linearised steps when the refit stays > 1.1 x the
+#: linearised residual (strongly nonlinear: only large signals).
+_RECAL_ITERS = 3
+_RELIN_ITERS = 4
+#: The two single-effect forms of each two-effect form: (family, form, size index).
+_PAIRS = {"lev_updraft": (("lev_lift", "lev_lift_only", 0), ("updraft", "updraft", 1)),
+          "massroll": (("added_mass", "added_mass", 0), ("roll_offset", "roll_offset", 1))}
+#: The size at which a single-effect form is no effect.
+_NULL_SIZE = {"lev_lift_only": 1.0}
+#: Effect parameter values that are no effect (to batch members with and
+#: without an effect).
+_NEUTRAL = {"w": 0.0, "psi0": 0.0, "m_a": 0.0, "k_lift": 1.0, "k_span": 1.0, "k_both": 1.0,
+            "pitch_d": 0.0, "b1": 0.0, "b2": 0.0}
+
+
+def _batch_effects(effs, reps):
+    """One ``eff`` dict of per-member arrays for members ``reps`` times each of ``effs``."""
+    keys = sorted(set().union(*[e or {} for e in effs]))
+    missing = [k for k in keys if k not in _NEUTRAL]
+    if missing:
+        raise ValueError(f"cannot batch effects without a neutral value: {missing}")
+    return {k: np.repeat([(e or {}).get(k, _NEUTRAL[k]) for e in effs], reps) for k in keys}
+
+
+def _recal_jacobian(name, t, x0s, effs, f=None, cd0=None):
+    """Coarse-model outputs at the true values and the no-effect Jacobian.
+
+    ONE batched integration: each flight's no-effect base and its 6
+    forward-difference copies (f, cd0, the 4 initial states), plus the
+    flights under each single effect of ``effs`` (for two-effect forms).
+    Returns ``(y0, jac, theta0, ys)``: ``y0`` (F, 4, T); ``jac`` (F, 4, T,
+    2 + 4 F) w.r.t. ``theta0 = (f, cd0, x0_1, ..., x0_F)``; ``ys`` a list of
+    (F, 4, T) arrays, one per ``effs``.  ``f``, ``cd0``: another
+    linearisation point (default the specimen's).
+    """
+    p = dict(specimen_values(name))
+    p["f"] = p["f"] if f is None else float(f)
+    p["cd0"] = p["cd0"] if cd0 is None else float(cd0)
+    nf, nt = len(x0s), t.size
+    hf, hc = _FD_REL * p["f"], _FD_REL * max(p["cd0"], 0.01)
+    members, fs, cds, steps = [], [], [], []
+    for x0 in x0s:
+        members += [x0, x0, x0]
+        fs += [p["f"], p["f"] + hf, p["f"]]
+        cds += [p["cd0"], p["cd0"], p["cd0"] + hc]
+        for i in range(4):
+            hi = _FD_REL * max(abs(x0[i]), _X0_FLOOR[i])
+            xi = list(x0)
+            xi[i] += hi
+            members.append(tuple(xi))
+            fs.append(p["f"])
+            cds.append(p["cd0"])
+            steps.append(hi)
+    n_fd = len(members)
+    for _ in effs:
+        members += list(x0s)
+        fs += [p["f"]] * nf
+        cds += [p["cd0"]] * nf
+    eff = _batch_effects([None] + list(effs), [n_fd] + [nf] * len(effs)) if effs else None
+    y = simulate_batch(p, t, members, f=np.array(fs), cd0=np.array(cds), eff=eff,
+                       n_nodes=_RECAL_NODES, rtol=_RECAL_RTOL, atol=_RECAL_ATOL)
+    yfd = y[:n_fd].reshape(nf, 7, 4, nt)
+    y0 = yfd[:, 0]
+    jac = np.zeros((nf, 4, nt, 2 + 4 * nf))
+    jac[..., 0] = (yfd[:, 1] - y0) / hf
+    jac[..., 1] = (yfd[:, 2] - y0) / hc
+    for j in range(nf):
+        for i in range(4):
+            jac[j, ..., 2 + 4 * j + i] = (yfd[j, 3 + i] - y0[j]) / steps[4 * j + i]
+    theta0 = np.concatenate([[p["f"], p["cd0"]], np.ravel(x0s)])
+    ys = [y[n_fd + k * nf:n_fd + (k + 1) * nf] for k in range(len(effs))]
+    return y0, jac, theta0, ys
+
+
+class _Refit:
+    """One weighted least-squares refit of f, cd0, the initial states (and a size).
+
+    ``d0`` is the signal to absorb (F, 4, T), ``y_ref`` the coarse model at
+    ``theta0`` and ``effect(theta)`` the effect of the refitted model at
+    ``theta`` (None: the no-effect model).  The refit model at ``theta``
+    then predicts the signal ``y(theta) - y_ref``; the residual is ``d0``
+    minus that, whitened.
+    """
+
+    def __init__(self, d0, w, cols, theta0, y_ref, effect=None):
+        # w: the whitening of (F, 4, T, ...) arrays (:func:`_whitener`)
+        self.d0, self.w, self.theta0, self.y_ref, self.effect = d0, w, theta0, y_ref, effect
+        a = w(cols).reshape(-1, theta0.size)
+        self.scale = np.linalg.norm(a, axis=0)
+        self.scale[self.scale == 0.0] = 1.0
+        self.a = a / self.scale
+        self.r = w(d0).ravel()
+        self.step = np.linalg.lstsq(self.a, self.r, rcond=1e-12)[0]
+        self.r_lin = self.r - self.a @ self.step                      # linearised
+        self.best, self.best_n = self.r, float(self.r @ self.r)
+        self.best_delta = np.zeros(theta0.size)
+        self.halvings = 0
+        self.active = True
+
+    def relinearise(self, cols):
+        """A Gauss-Newton step from the best iterate with the Jacobian ``cols`` there."""
+        a = self.w(cols).reshape(-1, self.theta0.size)
+        self.scale = np.linalg.norm(a, axis=0)
+        self.scale[self.scale == 0.0] = 1.0
+        self.a = a / self.scale
+        self.step = np.linalg.lstsq(self.a, self.best, rcond=1e-12)[0]
+        self.halvings = 0
+        self.active = True
+
+    def trial(self):
+        """The next Gauss-Newton iterate ``theta`` (f and cd0 kept >= 0.1 x nominal)."""
+        base = self.theta0 + self.best_delta
+        dth = self.step / self.scale
+        for i in (0, 1):
+            lo = 0.1 * self.theta0[i]
+            if base[i] + dth[i] < lo:                    # shorten the step, keep its direction
+                frac = max((base[i] - lo) / (base[i] - (base[i] + dth[i])), 0.0)
+                self.step, dth = self.step * frac, dth * frac
+        return base + dth
+
+    def update(self, y):
+        """Take the trial's outputs (None: it failed).
+
+        A failed or worse trial halves the step (at most 3 times); a better
+        one is kept and gives the next step; the refit stops when a step
+        gains < 0.5 % of the RMS.
+        """
+        n = math.inf
+        if y is not None:
+            r = self.w(self.d0 - (y - self.y_ref)).ravel()
+            n = float(r @ r)
+        if not n < self.best_n:
+            self.halvings += 1
+            self.step = 0.5 * self.step
+            self.active = self.halvings <= 3
+            return
+        gain, self.best, self.best_n = self.best_n - n, r, n
+        self.best_delta = self.best_delta + self.step / self.scale
+        self.halvings = 0
+        if gain < 1e-2 * n:
+            self.active = False
+            return
+        self.step = np.linalg.lstsq(self.a, r, rcond=1e-12)[0]
+
+
+def _iterate(name, t, refits, iters=_RECAL_ITERS):
+    """Frozen-Jacobian Gauss-Newton steps of all ``refits`` together (one batch per step)."""
+    for _ in range(iters):
+        act = [rf for rf in refits if rf.active]
+        if not act:
+            return
+        ths = [rf.trial() for rf in act]
+        nf = (ths[0].size - 2) // 4
+        x0s = np.concatenate([th[2:2 + 4 * nf].reshape(nf, 4) for th in ths])
+        f = np.repeat([th[0] for th in ths], nf)
+        cd0 = np.repeat([th[1] for th in ths], nf)
+        effs = [rf.effect(th) if rf.effect else None for rf, th in zip(act, ths)]
+        eff = _batch_effects(effs, nf) if any(effs) else None
+        try:
+            y = simulate_batch(name, t, x0s, f=f, cd0=cd0, eff=eff, n_nodes=_RECAL_NODES,
+                               rtol=_ITER_RTOL, atol=_ITER_ATOL)
+            ys = [y[k * nf:(k + 1) * nf] for k in range(len(act))]
+        except RuntimeError:                       # a wild step: find it, one by one
+            ys = []
+            for k, th in enumerate(ths):
+                sub = {kk: v[k * nf:(k + 1) * nf] for kk, v in (eff or {}).items()}
+                try:
+                    ys.append(simulate_batch(name, t, x0s[k * nf:(k + 1) * nf], f=th[0],
+                                             cd0=th[1], eff=sub or None, n_nodes=_RECAL_NODES,
+                                             rtol=_ITER_RTOL, atol=_ITER_ATOL))
+                except RuntimeError:
+                    ys.append(None)
+        for rf, yk in zip(act, ys):
+            rf.update(yk)
+
+
+def _whitener(sigma, rho):
+    """The noise model's whitening of (F, 4, T, ...) arrays (along T).
+
+    White noise: divide by ``sigma``.  AR(1): the prewhitening under which
+    the noise is independent N(0, 1), ``u_0 = e_0 / sigma`` and ``u_t =
+    (e_t - rho e_{t-1}) / (sigma sqrt(1 - rho^2))`` (what the toolbox's chi2
+    uses, :func:`samara_ctrl.discovery.noise.whiten`).
+    """
+    sigma = np.asarray(sigma, dtype=float)
+
+    def white(x):
+        s = sigma.reshape(sigma.shape + (1,) * (x.ndim - 2))
+        if rho == 0.0:
+            return x / s
+        u = np.empty_like(x)
+        u[:, :, 0] = x[:, :, 0] / s[:, :, 0]
+        u[:, :, 1:] = (x[:, :, 1:] - rho * x[:, :, :-1]) / (s * math.sqrt(1.0 - rho * rho))
+        return u
+    return white
+
+
+def _rms(r):
+    return float(np.sqrt(np.mean(np.square(r))))
+
+
+def _recal(name, form, size, t, x0s, d, sigma, rho=0.0):
+    """The snr_recal fields of a dataset (see the module docstring).
+
+    ``d`` is the clean signal ``y_effect - y_none`` (F, 4, T) of the full
+    model, ``sigma`` (F, 4) the noise levels, ``rho`` the AR(1) coefficient.
+    """
+    w = _whitener(sigma, rho)
+    pair = _PAIRS.get(form, ())
+    singles = [_effect_params(single, size[idx], name)[0] for _, single, idx in pair]
+    y0, jac, theta0, ys = _recal_jacobian(name, t, x0s, singles)
+    refits = {"pair": _Refit(d, w, jac, theta0, y0)}
+    for k, (fam, single, idx) in enumerate(pair):
+        _, other, oidx = pair[1 - k]
+        yo = ys[1 - k]
+        # alone: this effect's own signal, after the no-effect refit
+        refits["alone", fam] = _Refit(ys[k] - y0, w, jac, theta0, y0)
+        # on top of the other: the pair's signal, less the other effect's
+        # (the other effect's model, with its size refitted too: one secant column)
+        null = _NULL_SIZE.get(other, 0.0)
+        cols = np.concatenate([jac, ((yo - y0) / (size[oidx] - null))[..., None]], axis=-1)
+        refits["each", fam] = _Refit(
+            d - (yo - y0), w, cols, np.append(theta0, size[oidx]), yo,
+            effect=lambda th, other=other: _effect_params(other, th[-1], name)[0])
+    _iterate(name, t, list(refits.values()))
+    main = refits["pair"]
+    # strongly nonlinear (large signals only): re-linearise the main refit (Gauss-Newton)
+    nf = len(x0s)
+    for _ in range(_RELIN_ITERS):
+        if main.best_n <= (1.1 * np.linalg.norm(main.r_lin)) ** 2:
+            break
+        before = main.best_n
+        th = main.theta0 + main.best_delta
+        jac_b = _recal_jacobian(name, t, [tuple(x) for x in th[2:].reshape(nf, 4)], [],
+                                f=th[0], cd0=th[1])[1]
+        main.relinearise(jac_b)
+        _iterate(name, t, [main], iters=3)          # 1 step, or up to 2 halvings of it
+        if main.best_n > 0.98 * before:
+            break
+    r_nl = main.best.reshape(d.shape)
+    out = {"snr_recal": _rms(r_nl), "snr_recal_linear": _rms(main.r_lin),
+           "snr_recal_channels": {c: _rms(r_nl[:, i]) for i, c in enumerate(CHANNELS)}}
+    if pair:
+        each = {fam: _rms(refits["each", fam].best) for fam, _, _ in pair}
+        out["snr_recal_each"] = each
+        out["snr_recal_each_linear"] = {fam: _rms(refits["each", fam].r_lin)
+                                        for fam, _, _ in pair}
+        out["snr_recal_alone"] = {fam: _rms(refits["alone", fam].best) for fam, _, _ in pair}
+        out["detectable_each"] = {k: bool(v >= DETECTION_LIMIT) for k, v in each.items()}
+    return out
+
+
+_RECAL_CACHE: dict = {}
+
+
 def make_dataset(case: dict) -> dict:
     """Make one dataset (3 flights) from a case of :func:`benchmark_cases`.
 
@@ -357,10 +807,12 @@ def make_dataset(case: dict) -> dict:
     eff, bias = _effect_params(form, size, name)
     t = np.arange(int(round(case.get("t_end", 1.5) * 100)) + 1) / 100.0
     flights, snr = [], 0.0
-    for x0 in _release_states(rng):
+    x0s = _release_states(rng)
+    target, base_all, sig = [], [], []
+    for x0 in x0s:
         clean = simulate_states(name, t, x0, eff=eff)
         base = simulate_states(name, t, x0) if (eff or bias) else clean
-        chans, clean_meas = {}, {}
+        chans, clean_meas, sg = {}, {}, []
         for i, c in enumerate(CHANNELS):
             y = clean[i] + bias.get(c, 0.0)
             sigma = noise * max(float(np.sqrt(np.mean(y * y))), 1e-9)
@@ -370,8 +822,24 @@ def make_dataset(case: dict) -> dict:
             clean_meas[c] = y
             d = y - base[i]
             snr = max(snr, float(np.sqrt(np.mean(d * d))) / sigma)
+            sg.append(sigma)
         flights.append({"t": t, "channels": chans, "clean": clean_meas,
                         "x0": [float(v) for v in x0]})
+        target.append([clean_meas[c] for c in CHANNELS])
+        base_all.append(base)
+        sig.append(sg)
+    if form == "none":
+        recal = {"snr_recal": 0.0, "snr_recal_linear": 0.0,
+                 "snr_recal_channels": {c: 0.0 for c in CHANNELS}}
+    else:
+        key = (name, form, json.dumps(size), float(noise), float(rho), int(case["seed"]), t.size)
+        if key not in _RECAL_CACHE:
+            d = np.array(target) - np.array(base_all)
+            _RECAL_CACHE[key] = _recal(name, form, size, t, x0s, d, np.array(sig), rho)
+            if rho > 0:                  # for reference: the same, white-noise metric
+                _RECAL_CACHE[key]["snr_recal_iid"] = _recal(name, "", None, t, x0s, d,
+                                                            np.array(sig))["snr_recal"]
+        recal = json.loads(json.dumps(_RECAL_CACHE[key]))             # a private copy
     fam = FAMILY[form]
     truth = {
         "id": case["id"], "specimen": name, "form": form, "family": fam,
@@ -379,7 +847,9 @@ def make_dataset(case: dict) -> dict:
         "noise": noise, "noise_kind": f"AR(1) rho={rho:g}" if rho > 0 else "white",
         "rho": rho, "seed": case["seed"],
         "expected_verdicts": _expected(form),
-        "snr": snr, "detectable": bool(snr >= 1.0) if form != "none" else None,
+        "snr": snr, **recal,
+        "detectable": bool(recal["snr_recal"] >= DETECTION_LIMIT) if form != "none" else None,
+        "detection_rule": f"snr_recal >= {DETECTION_LIMIT:g}",
         "x0": [f["x0"] for f in flights], "generator": "benchmarks/independent_flights.py",
     }
     return {"flights": flights, "truth": truth}
@@ -459,3 +929,87 @@ def benchmark_cases(seed: int = 0) -> list:
                        ("theta_bias", math.radians(2.0))):
         add(form, size, 0.02, _RHOS[len(cases) % 3])
     return cases
+
+
+# --------------------------------------------------------------------------
+# the distribution of the signal to noise by form and size
+# --------------------------------------------------------------------------
+def _size_label(form, size):
+    """A readable size: angles in degrees, mass as a fraction of the seed's."""
+    deg = {"roll_offset", "theta_bias"}
+    if size is None:
+        return "-"
+    if form == "massroll":
+        return f"m_a {size[0]:g} x, psi0 {math.degrees(size[1]):.2g} deg"
+    if form == "lev_updraft":
+        return f"k {size[0]:g}, w {size[1]:g} m/s"
+    if form in deg:
+        return f"{math.degrees(size):.2g} deg"
+    label = {"updraft": "{} m/s", "v0_bias": "{} m/s", "added_mass": "{} x seed mass",
+             "pitch_damping": "d {} 1/s", "seed_drag_linquad": "{} x weight at trim",
+             "tip_loss": "delta {} R", "stall_cap": "C_L,max {}", "lev_lift_only": "k {}",
+             "lev_span": "k(root) {}", "lev_toolbox": "k {}"}.get(form, "{}")
+    return label.format(f"{size:g}")
+
+
+def snr_table(truths) -> list:
+    """Rows of the signal to noise by form and size.
+
+    Parameters
+    ----------
+    truths : iterable of dict
+        The ``truth`` of :func:`make_dataset` (or ``truth.json``) of each dataset.
+
+    Returns
+    -------
+    list of dict
+        One row per (form, size), in first-seen order: ``form``, ``size``
+        (readable), ``n``, ``snr`` and ``snr_recal`` (lists, one per dataset),
+        ``n_detectable`` and, for two-effect forms, ``snr_recal_each``
+        (family -> list); ``ar1``: which datasets have AR(1) noise.
+    """
+    rows = {}
+    for tr in truths:
+        size = tuple(tr["size"]) if isinstance(tr["size"], list) else tr["size"]
+        key = (tr["form"], json.dumps(size))
+        row = rows.setdefault(key, {"form": tr["form"], "size": _size_label(tr["form"], size),
+                                    "n": 0, "snr": [], "snr_recal": [], "n_detectable": 0,
+                                    "ar1": []})
+        row["n"] += 1
+        row["ar1"].append(bool(tr.get("rho", 0.0) > 0))
+        row["snr"].append(tr["snr"])
+        row["snr_recal"].append(tr["snr_recal"])
+        row["n_detectable"] += bool(tr["detectable"])
+        for fam, v in (tr.get("snr_recal_each") or {}).items():
+            row.setdefault("snr_recal_each", {}).setdefault(fam, []).append(v)
+    return list(rows.values())
+
+
+def format_snr_table(rows) -> str:
+    """:func:`snr_table` rows as text: per form and size, snr and snr_recal of each dataset."""
+    def vals(v, ar1):
+        if not any(v):
+            return f"0 (all {len(v)})"
+        return " ".join(f"{x:.2f}" + ("*" if a else "") for x, a in zip(v, ar1))
+    lines = [f"{'form':18s} {'size':26s} {'n':>2s} {'det':>3s}  snr | snr_recal "
+             f"(detectable: snr_recal >= {DETECTION_LIMIT:g}; * AR(1) noise)"]
+    for r in rows:
+        ar1 = r.get("ar1") or [False] * r["n"]
+        lines.append(f"{r['form']:18s} {r['size']:26s} {r['n']:2d} {r['n_detectable']:3d}  "
+                     f"{vals(r['snr'], ar1)} | {vals(r['snr_recal'], ar1)}")
+        for fam, v in (r.get("snr_recal_each") or {}).items():
+            lines.append(f"{'':18s}   {fam + ' on top of the other':40s} | {vals(v, ar1)}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import argparse
+    import time
+
+    ap = argparse.ArgumentParser(description="snr and snr_recal of the benchmark's datasets")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    truths = [make_dataset(c)["truth"] for c in benchmark_cases(args.seed)]
+    print(format_snr_table(snr_table(truths)))
+    print(f"{len(truths)} datasets in {time.perf_counter() - t0:.0f} s")
