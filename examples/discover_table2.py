@@ -88,11 +88,11 @@ def main(argv=None):
         cells = []
         for c in cands:
             e = res[c]
-            v = e["value"] * conv[e["parameter"]]
+            v = e["value"] * conv.get(e["parameter"], 1.0)
             tag = " (bound)" if e["at_bound"] else ""
             if e["at_bound"] and abs(v) < 1e-12:
                 v = 0.0
-            cells.append(f"{v:.3g}{units[e['parameter']]}{tag}")
+            cells.append(f"{v:.3g}{units.get(e['parameter'], '')}{tag}")
         print(f"   {name:10s} " + " ".join(f"{s:>18s}" for s in cells))
     print("   (cds: C_d S of the seed body; (bound): cannot explain it within the physical "
           "range, e.g. cds >= 0)")

@@ -350,6 +350,8 @@ class SteadyRows:
         -------
         bool
         """
+        if extra.kind == "sensor":            # a bias on a reading, not on the equilibrium
+            return False
         rows = np.asarray(rows)
         groups = sorted(set(self.groups[rows].tolist()))
         names, start, *_, scale = self.layout(extra, groups)

@@ -22,7 +22,7 @@ from samara_ctrl.output_files import (
     atomic_write,
     check_outputs,
 )
-from samara_ctrl.report import MARKER, REPORT_FILES, ReportError, write_report
+from samara_ctrl.report import FIGURE_FILES, MARKER, REPORT_FILES, ReportError, write_report
 
 NORBERG_TOML = Path(__file__).resolve().parents[2] / "plant" / "data" / "specimens" / "norberg.toml"
 
@@ -240,4 +240,5 @@ def test_cli_report_force(capsys, tmp_path):
     rc, out, err = run(capsys, "report", "norberg", "--out", tmp_path, "--force")
     assert rc == 0, err
     assert json.loads((tmp_path / "report.json").read_text())["specimen"] == "norberg"
-    assert set(json.loads((tmp_path / MANIFEST_NAME).read_text())["files"]) == set(REPORT_FILES)
+    assert set(json.loads((tmp_path / MANIFEST_NAME).read_text())["files"]) == (
+        set(REPORT_FILES) | set(FIGURE_FILES.values()))

@@ -89,8 +89,11 @@ def test_repeated_rows_at_one_psi_cannot_tell_the_effects_apart(seed):
     equally, and the workflow must say so instead of silently picking one."""
     data = generate_steady("norberg", "seed_drag", psi=[0.0] * 5, seed=seed)
     d = Discovery("norberg").fit(data)
-    assert {d.effect_, *d.indistinguishable_} == {"lev_lift", "roll_offset", "seed_drag",
-                                                   "updraft"}
+    # the four single-form effects, and further forms of the LEV and seed-drag families
+    told = {d.effect_, *d.indistinguishable_}
+    assert told >= {"lev_lift", "roll_offset", "seed_drag", "updraft"}, told
+    from samara_ctrl.plant.effects import EFFECTS
+    assert all(EFFECTS[n].steady_identifiable and EFFECTS[n].kind != "sensor" for n in told)
     assert "cannot be told apart" in d.verdict_text_
 
 
@@ -323,5 +326,6 @@ def test_transient_time_varying_psi_is_refused():
 
 
 def test_candidates_constant():
-    assert set(CANDIDATES) == {"none", "lev_lift", "roll_offset", "seed_drag", "added_mass",
-                               "updraft"}
+    assert set(CANDIDATES) == {"none", "lev_lift", "lev_lift_only", "lev_drag", "lev_span",
+                               "roll_offset", "seed_drag", "seed_drag_lin", "added_mass",
+                               "updraft", "theta_bias", "phi_dot_bias", "v0_bias"}
