@@ -260,6 +260,9 @@ def cmd_discover(args):
     if args.sigma is not None and not flights[0].is_steady:
         raise CLIError("--sigma applies to steady data only; a flight's noise is estimated from "
                        "its samples")
+    if args.suggest_experiment and flights[0].is_steady:
+        raise CLIError("--suggest-experiment applies to flights (CSV with a 't' column), not "
+                       "to steady rows")
     d = Discovery(args.specimen, progress=not args.quiet).fit(flights, sigma=args.sigma)
     r = d.report()
     print(f"verdict: {r['verdict']}; effect: {r['effect']}")
@@ -272,6 +275,20 @@ def cmd_discover(args):
     loc = r["localisation"]
     print(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
           f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
+    corr = r.get("correction")
+    if corr:
+        sel = [t for t in corr["terms"] if t["selected"]]
+        print(f"  sparse correction of the {corr['equation']} equation (a hypothesis, not a "
+              f"named effect): " + (", ".join(
+                  f"{t['name']} ({t['symbol']}) {t['coefficient']:.4g} +- {t['stderr']:.2g} "
+                  f"{t['unit']}, selected in {100 * t['frequency']:.0f} % of resamples"
+                  for t in sel) or "no term is selected stably"))
+    if args.suggest_experiment:
+        s = d.suggest_experiment()
+        print("  next experiment: " + (s.text if s is not None else
+                                       "none needed (one adequate effect, nothing equivalent "
+                                       "or indistinguishable)"))
+        r = d.report()
     _write_json(r, args.json, outs)
     if args.plot:
         _save_plot(d.plot, outs["--plot"], args.plot, 100)
@@ -361,6 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot", metavar="OUT.png", help="before/after overlay on held-out data")
     sp.add_argument("--plot-residuals", metavar="OUT.png",
                     help="localisation: the baseline residual / noise per channel and phase")
+    sp.add_argument("--suggest-experiment", action="store_true",
+                    help="when the verdict is not 'explained' or hypotheses are equivalent or "
+                         "indistinguishable, propose the next flight (release state, psi, C_D0, "
+                         "duration, channels) that best separates them")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _force(sp)
     sp.set_defaults(func=cmd_discover)

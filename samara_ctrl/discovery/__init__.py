@@ -24,9 +24,21 @@ specimens), and
    and whiteness per channel and phase): the verdict is ``explained``,
    ``partially explained`` or ``unexplained``, and an effect is named only
    when its model is adequate (:mod:`~samara_ctrl.discovery.adequacy`);
-7. returns the **augmented plant** parameters with the effect's estimate,
-   its standard error and its correlation with ``f`` and ``C_D0``, and the
-   held-out **gap** (normalised RMS per channel) before and after.
+7. while the model is not adequate, **adds effects** by the same rule
+   (forward selection, at most ``MAX_EFFECTS``), fitting in full only the
+   candidates the score test ranks best; effect *families* (four LEV forms,
+   two seed drags, a bias per measured channel) are registry entries;
+8. reports **equivalences** found from the model (a rank-deficient joint
+   sensitivity: a v0 sensor bias and an updraft) with the measurement that
+   would separate them, and the **calibration shift** of ``f`` and ``C_D0``;
+9. returns the **augmented plant** parameters with the effects' estimates,
+   their standard errors (also the sandwich, which does not assume the model
+   right) and correlations with ``f`` and ``C_D0``, and the held-out
+   **gap** (normalised RMS per channel) before and after;
+10. when nothing is adequate, fits a **sparse correction** of the named
+    equation (a hypothesis with uncertainty, :mod:`~samara_ctrl.discovery.sparse`),
+    and on request **suggests the next experiment** that best separates the
+    open hypotheses (:meth:`Discovery.suggest_experiment`).
 
 Before any fit the data are checked against the specimen
 (:func:`samara_ctrl.flightdata.check_flights`).  A fitted parameter that ends
@@ -58,6 +70,10 @@ module                 what it holds
 ``candidates``         :data:`CANDIDATES` and bounds/scales, read from the registry
 ``results``            :class:`FitResult`, :class:`DiscoveryResult` (JSON)
 ``plotting``           the figures of :meth:`Discovery.plot` and ``plot_localisation``
+``structure``          score-test screening, equivalences, sandwich standard errors
+``sparse``             sparse correction of one equation with stability selection
+``experiment``         the next flight that separates the open hypotheses
+``followup``           what the estimator runs after its verdict (correction, suggestion)
 =====================  ==========================================================
 """
 
@@ -73,10 +89,15 @@ from .splitters import (MAX_STEADY_FOLDS, LeaveOneFlightOut, LeaveOneRowOut,
                         LeaveOneSpecimenOut, TimeSplit)
 from .steady import SteadyProblem
 from .transient import TransientProblem, noise_estimate
+from .experiment import ExperimentSuggestion, suggest_experiment
+from .sparse import LIBRARY, LibraryTerm, SparseCorrection, sparse_correction
+from .structure import EQUIVALENCE_TOL
 
 __all__ = ["CANDIDATES", "Discovery", "noise_estimate", "SELECTION_RULE", "AT_BOUND_TOL",
            "ADEQUACY_RULE", "VERDICTS",
            "MAX_STEADY_FOLDS", "SteadyProblem", "STEADY_CHANNELS", "SteadyRows",
            "TransientProblem", "Problem", "DiscoveryError", "FitResult", "DiscoveryResult",
            "LeaveOneFlightOut", "TimeSplit", "LeaveOneRowOut", "LeaveOneSpecimenOut",
-           "fit_steady", "fit_catalogue", "SteadyFit", "experimental_rows"]
+           "fit_steady", "fit_catalogue", "SteadyFit", "experimental_rows",
+           "ExperimentSuggestion", "suggest_experiment", "LIBRARY", "LibraryTerm",
+           "SparseCorrection", "sparse_correction", "EQUIVALENCE_TOL"]

@@ -15,7 +15,7 @@ import time
 from samara_ctrl.plant import DEFAULT_NODES, as_params
 from samara_ctrl.plant.effects import EFFECTS
 
-from .candidates import CANDIDATES, SEP, candidate_effects, check_candidates, combine
+from .candidates import SEP, candidate_effects, check_candidates, combine
 from .problem import DiscoveryError
 from .results import DiscoveryResult
 from .adequacy import ADEQUACY_RULE, judge, steady_adequacy, transient_adequacy
@@ -24,6 +24,7 @@ from .selection import (SELECTION_RULE, at_bound_caution, compare_to_baseline, s
                         select_added)
 from .structure import equivalence_words
 from .threads import single_blas_thread
+from . import followup
 
 __all__ = ["Discovery", "MAX_EFFECTS", "SCREEN_KEEP", "SCREEN_MIN_DROP"]
 
@@ -50,6 +51,9 @@ class Discovery:
         Print progress to stderr.
     n_nodes : int, optional
         Quadrature nodes of the model along the wing (default the plant's).
+    correct : bool, optional
+        When the verdict is not ``explained`` (flights), fit a sparse
+        correction of the named equation (:attr:`correction_`; default True).
 
     Attributes
     ----------
@@ -64,6 +68,11 @@ class Discovery:
         predict, and the measurement that would separate them.
     path_ : list of dict
         The forward-selection stages.
+    correction_ : dict or None
+        The sparse correction (a hypothesis, not a named effect) when the
+        verdict is not ``explained``.
+    suggestion_ : ExperimentSuggestion or None
+        After :meth:`suggest_experiment`.
     verdict_ : str
         ``"explained"``, ``"partially explained"`` or ``"unexplained"``
         (:mod:`~samara_ctrl.discovery.adequacy`).
@@ -117,8 +126,9 @@ class Discovery:
     """
 
     def __init__(self, spec, candidates=None, *, progress: bool = False,
-                 n_nodes: int = DEFAULT_NODES):
+                 n_nodes: int = DEFAULT_NODES, correct: bool = True):
         self.base = as_params(spec)
+        self.correct = correct
         self.candidate_names = check_candidates(candidates)
         self.progress = progress
         self.n_nodes = n_nodes
@@ -203,6 +213,8 @@ class Discovery:
         # one BLAS thread: the fits' small SVDs are slower with threads on few cores
         with single_blas_thread():
             self._fit(flights, specimens, sigma)
+            self.correction_ = followup.correction(self) if self.correct else None
+        self.suggestion_ = None
         self.elapsed_ = time.perf_counter() - t0
         self.result_ = self._result()
         self._log(f"selected: {self.effect_} ({self.verdict_text_}); {self.elapsed_:.1f} s")
@@ -407,31 +419,38 @@ class Discovery:
             indistinguishable_from=self.indistinguishable_, equivalences=self.equivalences_,
             at_bound=self.at_bound_, parameters=params,
             effect_parameter=SEP.join(syms) if syms else None,
-            calibration_shift=self._calibration_shift(),
+            calibration_shift=followup.calibration_shift(self),
             correlation=fr.correlation, gap_before=self.gap_before_, gap_after=self.gap_after_,
             gap_shrink=(self.gap_before_["all"] / self.gap_after_["all"]
                         if self.gap_after_["all"] > 0 else None),
             noise_floor=self.noise_floor_, gap_vs_truth=self.truth_gap_,
             holdout=self.holdout_, selection_rule=SELECTION_RULE, data=self.problem_.kind,
             candidates=cands, path=self.path_, localisation=self.localisation_,
-            elapsed_s=self.elapsed_)
+            elapsed_s=self.elapsed_, correction=self.correction_)
 
-    def _calibration_shift(self) -> dict:
-        """How ``f`` and ``C_D0`` move from the baseline to the selected (or best) model."""
-        about = self.effect_ if self.effect_ != "none" else self.hypothesis_
-        if about is None or about not in self.candidates_:
-            return {}
-        b, a = self.baseline_, self.candidates_[about]
-        out = {"model": about}
-        for k in ("f", "cd0"):
-            if k not in b.parameters or k not in a.parameters:
-                continue
-            se = a.stderr_robust.get(k) or a.stderr.get(k)
-            d = a.parameters[k] - b.parameters[k]
-            out[k] = {"baseline": b.parameters[k], "with_effects": a.parameters[k],
-                      "change": d, "relative_change": d / b.parameters[k],
-                      "change_in_stderr": d / se if se else None}
-        return out
+    def suggest_experiment(self, **kw):
+        """The next flight that best separates the hypotheses still open.
+
+        The hypotheses are an equivalence class of the named effect, the
+        candidates indistinguishable from it, or (when nothing is adequate)
+        the best fitted models (:func:`~samara_ctrl.discovery.followup.hypotheses`).
+
+        Parameters
+        ----------
+        **kw
+            Passed to :func:`~samara_ctrl.discovery.experiment.suggest_experiment`
+            (``psi_range``, ``cd0_factors``, ``durations``, ``channels``).
+
+        Returns
+        -------
+        ExperimentSuggestion or None
+            None when there is nothing to separate (one adequate effect, no
+            equivalent or indistinguishable candidate).
+        """
+        with single_blas_thread():
+            self.suggestion_ = followup.suggestion(self, **kw)
+        self.result_.suggestion = None if self.suggestion_ is None else self.suggestion_.to_dict()
+        return self.suggestion_
 
     def report(self) -> dict:
         """JSON-ready summary: :attr:`result_` as a dict.

@@ -73,15 +73,19 @@ def ar1_noise_model(residuals: list, sigmas: list) -> dict:
     -------
     dict
         ``{channel: {"sigma", "rho", "rho_raw", "n", "sigma_per_flight"}}``:
-        ``sigma`` the marginal noise RMS (RMS over flights), ``rho`` the
+        ``sigma`` the marginal noise RMS (RMS over the flights that measure
+        the channel; ``sigma_per_flight`` lists them in order), ``rho`` the
         lag-1 autocorrelation used (0 when not significant), ``rho_raw`` the
         estimate before that test, ``n`` the number of lag products.
     """
     out = {}
-    for c in residuals[0]:
+    # every channel of any flight: flights may measure different channels (one with z)
+    for c in dict.fromkeys(c for rr in residuals for c in rr):
         num = den = 0.0
         n = 0
         for rr, sg in zip(residuals, sigmas):
+            if c not in rr:
+                continue
             e = np.asarray(rr[c], dtype=float) / sg[c]
             num += float(e[1:] @ e[:-1])
             den += float(e @ e)
@@ -89,7 +93,7 @@ def ar1_noise_model(residuals: list, sigmas: list) -> dict:
         raw = num / den if den > 0 else 0.0
         rho = float(np.clip(raw, *RHO_RANGE)) if abs(raw) * math.sqrt(max(n, 1)) > WHITE_Z \
             else 0.0
-        per = [float(sg[c] * _marginal(rho)) for sg in sigmas]
+        per = [float(sg[c] * _marginal(rho)) for rr, sg in zip(residuals, sigmas) if c in rr]
         out[c] = {"sigma": float(math.sqrt(np.mean(np.square(per)))), "rho": rho,
                   "rho_raw": float(raw), "n": n, "sigma_per_flight": per}
     return out

@@ -138,6 +138,12 @@ class DiscoveryResult(JSONResult):
         Where the baseline misses.
     elapsed_s : float
         Run time (s).
+    correction : dict or None
+        When the verdict is not ``explained`` (flights): a sparse correction
+        of the named equation, a hypothesis with uncertainty, not a named
+        effect (:func:`~samara_ctrl.discovery.sparse.sparse_correction`).
+    suggestion : dict or None
+        The next experiment, when asked (:meth:`Discovery.suggest_experiment`).
     """
 
     effect: str
@@ -168,3 +174,5 @@ class DiscoveryResult(JSONResult):
     path: list
     localisation: dict
     elapsed_s: float
+    correction: object = None
+    suggestion: object = None
