@@ -54,6 +54,10 @@ class Discovery:
     correct : bool, optional
         When the verdict is not ``explained`` (flights), fit a sparse
         correction of the named equation (:attr:`correction_`; default True).
+    refit_folds : bool, optional
+        Flights: refit every held-out fold instead of one Gauss-Newton step
+        from the all-data fit (default False; the step is 2-3x cheaper and
+        its held-out chi2 agrees to ~0.3 %).
 
     Attributes
     ----------
@@ -126,9 +130,10 @@ class Discovery:
     """
 
     def __init__(self, spec, candidates=None, *, progress: bool = False,
-                 n_nodes: int = DEFAULT_NODES, correct: bool = True):
+                 n_nodes: int = DEFAULT_NODES, correct: bool = True,
+                 refit_folds: bool = False):
         self.base = as_params(spec)
-        self.correct = correct
+        self.correct, self.refit_folds = correct, refit_folds
         self.candidate_names = check_candidates(candidates)
         self.progress = progress
         self.n_nodes = n_nodes
@@ -158,6 +163,7 @@ class Discovery:
                                  "their noise is estimated from the data")
         from .transient import TransientProblem
         prob = TransientProblem(self.base, flights, self.n_nodes)
+        prob.holdout_refit = self.refit_folds
         self._log(f"{len(flights)} flight(s); {prob.holdout}")
         return prob
 

@@ -52,6 +52,10 @@ class FitResult(JSONResult):
         Sandwich (Newey-West) standard errors by label, which assume neither
         the model right nor the noise white (:mod:`~.structure`); empty
         where not computed (steady rows, held-out folds).
+    design : dict or None
+        Flights, all-data fits: the scaled solution, residual and Jacobian
+        (not in the JSON), for the one-step held-out refits
+        (:func:`~samara_ctrl.discovery.structure.loo_values`).
     """
 
     name: str
@@ -67,6 +71,7 @@ class FitResult(JSONResult):
     nuisance: list = field(default_factory=list, metadata={"json": False})
     at_bound: list = field(default_factory=list)
     stderr_robust: dict = field(default_factory=dict)
+    design: object = field(default=None, repr=False, compare=False, metadata={"json": False})
 
 
 @dataclass

@@ -38,7 +38,7 @@ def _tunable(symbol):
 
 __all__ = ["EQUIVALENCE_TOL", "SEPARATION_TOL", "screen", "equivalences",
            "robust_covariance", "projected", "design", "screen_problem",
-           "equivalences_problem", "equivalence_words"]
+           "equivalences_problem", "equivalence_words", "loo_values"]
 
 #: ``1 - |cos|`` of two projected sensitivity columns at or below which the effects
 #: predict the same outputs (CVODES sensitivities are accurate to ~1e-8 relative).
@@ -155,6 +155,42 @@ def equivalences(J0: np.ndarray, cols: dict, selected: list, rows: dict) -> list
                         "channels once f, C_D0 and the initial states are refitted",
                         "one_minus_cos": float(max(gap, 0.0)), "separated_by": sep})
     return out
+
+
+def loo_values(design: dict, k: int) -> dict:
+    """The global values refitted without flight ``k``: one Gauss-Newton step.
+
+    At the all-data optimum the gradient vanishes, so removing flight ``k``'s
+    rows leaves the gradient ``-J_k^T r_k``; one Gauss-Newton step on the
+    other flights' rows (their Jacobian ``J_-k``, flight ``k``'s initial
+    states dropped) is ``dz = -(J_-k)^+ r_-k``.  Exact for a model linear in
+    its parameters; for the fits here it matches a converged refit's
+    held-out chi2 to a fraction of a unit per thousand samples
+    (``tests/discovery/test_discovery_forward.py``), at the cost of one
+    least-squares solve instead of a refit of ``k - 1`` flights.
+
+    Parameters
+    ----------
+    design : dict
+        :attr:`FitResult.design` of an all-data fit.
+    k : int
+        The held-out flight.
+
+    Returns
+    -------
+    dict
+        ``{symbol: value}`` (SI), clipped to the search bounds.
+    """
+    J, r, ng, rows = design["J"], design["r"], design["ng"], design["rows"]
+    start = int(sum(rows[:k]))
+    keep = np.ones(J.shape[0], bool)
+    keep[start:start + rows[k]] = False
+    Jk = J[keep]
+    cols = np.flatnonzero(np.any(Jk != 0.0, axis=0))
+    step = np.zeros(J.shape[1])
+    step[cols] = np.linalg.lstsq(Jk[:, cols], -r[keep], rcond=None)[0]
+    zg = np.clip(design["z"][:ng] + step[:ng], design["lb"], design["ub"])
+    return {n: float(v) for n, v in zip(design["names"], zg * design["g_scale"])}
 
 
 def robust_covariance(J: np.ndarray, r: np.ndarray, segments: list) -> np.ndarray:

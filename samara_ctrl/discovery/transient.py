@@ -7,9 +7,11 @@ plus every initial state of every flight as a nuisance offset.  The
 integrator and its forward sensitivities come from
 :func:`samara_ctrl.plant.simulation.sensitivity_integrator`.
 
-Held out: each flight in turn (:class:`~.splitters.LeaveOneFlightOut`,
-warm-started from the all-data fit, the held-out flight's initial states
-refitted with the globals fixed), or the last 40 % of a single flight
+Held out: each flight in turn (:class:`~.splitters.LeaveOneFlightOut`): the
+globals of the fold are one Gauss-Newton step from the all-data fit without
+the held-out flight's rows (:func:`~.structure.loo_values`; ``holdout_refit``
+refits the fold instead), then the held-out flight's initial states are
+refitted with the globals fixed.  A single flight: its last 40 %
 (:class:`~.splitters.TimeSplit`).
 """
 
@@ -29,7 +31,7 @@ from .prepared import prepare
 from .problem import Problem
 from .results import FitResult
 from .adequacy import localise_flights
-from .structure import equivalences_problem, robust_covariance, screen_problem
+from .structure import equivalences_problem, loo_values, robust_covariance, screen_problem
 from .selection import bic
 from .splitters import LeaveOneFlightOut, TimeSplit
 
@@ -79,6 +81,11 @@ class TransientProblem(Problem):
             ((self.train, self.test),) = [([a], [b]) for a, b in self.splitter.split()]
         self.holdout = self.splitter.description
         self.measured = {c for fd in self.data for c in fd.channels}
+        #: refit every fold (True) or take one Gauss-Newton step from the all-data fit
+        self.holdout_refit = False
+        if isinstance(self.splitter, LeaveOneFlightOut):
+            self.holdout += ("; each fold one Gauss-Newton step from the all-data fit without "
+                             "the held-out flight, whose initial states are then refitted")
         self.predictions = {}
         self._residual_cache = {}
 
@@ -254,42 +261,18 @@ class TransientProblem(Problem):
                 den = math.sqrt(max(cov[a, a] * cov[b, b], 1e-300))
                 corr[f"{names[a]}~{names[b]}"] = float(cov[a, b] / den)
         hits = bound_hits(names, [vals[nm] for nm in names], bounds)
+        design = None if train is not None else {
+            "z": sol.x, "J": J, "r": r, "ng": ng, "g_scale": g_scale, "lb": lb[:ng],
+            "ub": ub[:ng], "names": names,
+            "rows": [sum(int(mk.sum()) for _ in fd.channels) for fd, mk in zip(data, masks)]}
         return FitResult(name, {kk: float(v) for kk, v in vals.items()},
                          {nm: float(s) for nm, s in zip(names, sd)}, corr, chi2, n, k,
                          bic(chi2, k, n), bool(sol.success), sol.message, nu, hits,
-                         {nm: float(s) for nm, s in zip(names, rob)})
+                         {nm: float(s) for nm, s in zip(names, rob)}, design)
 
-    def screen(self, fit, names) -> dict:
-        """The score test of ``names`` added to ``fit`` (:func:`~.structure.screen_problem`).
-
-        Parameters
-        ----------
-        fit : FitResult
-            A fitted model.
-        names : list of str
-            Single effects.
-
-        Returns
-        -------
-        dict
-        """
-        return screen_problem(self, fit, names)
-
-    def equivalences(self, fit, names) -> list:
-        """Exact equivalences of ``fit``'s effects (:func:`~.structure.equivalences_problem`).
-
-        Parameters
-        ----------
-        fit : FitResult
-            A fitted model with effects.
-        names : list of str
-            Every single-effect candidate.
-
-        Returns
-        -------
-        list of dict
-        """
-        return equivalences_problem(self, fit, names)
+    #: The score test and the exact equivalences (:mod:`~.structure`), on these flights.
+    screen = screen_problem
+    equivalences = equivalences_problem
 
     def residuals(self, fit, test=None) -> list:
         """Per-flight, per-channel residual arrays (model - data) of a fitted model.
@@ -400,10 +383,13 @@ class TransientProblem(Problem):
         else:
             res = [None] * len(self.data)
             for tr_idx, k in self.folds():
-                ft = self.fit(name, tr_idx, init=(fit.parameters, [fit.nuisance[j]
-                                                                    for j in tr_idx]))
-                held = FitResult(name, ft.parameters, {}, {}, 0, 0, 0, 0, True, "",
-                                 [self._refit_nuisance(ft, k)])
+                if self.holdout_refit or fit.design is None:
+                    values = self.fit(name, tr_idx, init=(fit.parameters, [
+                        fit.nuisance[j] for j in tr_idx])).parameters
+                else:                    # one Gauss-Newton step without flight k
+                    values = loo_values(fit.design, k)
+                held = FitResult(name, values, {}, {}, 0, 0, 0, 0, True, "", [])
+                held.nuisance = [self._refit_nuisance(held, k)]
                 res[k] = self.residuals(held, [k])[0]
         self.predictions[name] = res
         chi2_ho = float(sum(np.sum((r[m] / fd.sigma[c]) ** 2) for rr, fd, m in
@@ -470,20 +456,8 @@ class TransientProblem(Problem):
         return self.gap([{c: np.full(len(fd.t), fd.sigma[c]) for c in fd.channels}
                          for fd in self.data])
 
-    def localise(self, fit) -> dict:
-        """Baseline residual / noise RMS by channel, phase and equation (training samples).
-
-        Parameters
-        ----------
-        fit : FitResult
-            The recalibrated baseline.
-
-        Returns
-        -------
-        dict
-            See :func:`~.adequacy.localise_flights`.
-        """
-        return localise_flights(self, fit)
+    #: Baseline residual / noise RMS by channel, phase and equation (:mod:`~.adequacy`).
+    localise = localise_flights
 
     def truth_gap(self, scores, effect):
         """``{"before", "after"}`` gaps against the clean signal, or None.

@@ -84,7 +84,7 @@ def test_added_mass_found_although_the_last_flight_starts_near_trim():
     d = Discovery("norberg").fit(flights("added_mass", seed=270, noise=0.02,
                                          drop=("theta_dot",)))
     assert d.effect_ == "added_mass", d.verdict_text_
-    assert d.holdout_ == "leave one flight out (3 folds)"
+    assert d.holdout_.startswith("leave one flight out (3 folds)")
 
 
 def test_plot_flight_argument():

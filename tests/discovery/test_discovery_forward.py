@@ -187,3 +187,19 @@ def test_robust_covariance_matches_the_classic_one_for_white_residuals():
     classic = np.linalg.inv(J.T @ J)
     rob = robust_covariance(J, r, [4000])
     assert np.allclose(np.diag(rob), np.diag(classic), rtol=0.15)
+
+
+def test_one_step_folds_agree_with_refitted_folds():
+    """The cheap held-out scheme (one Gauss-Newton step per fold) against refitting every
+    fold: held-out chi2 within 1 % for the baseline and the candidates."""
+    from samara_ctrl.discovery.transient import TransientProblem
+    flights = [generate_flight("norberg", "added_mass", 0.2, seed=j, noise=0.02, x0=X0S[j])
+               for j in range(3)]
+    prob = TransientProblem(as_params("norberg"), flights)
+    for name in ("none", "added_mass", "lev_lift"):
+        fit = prob.fit(name)
+        prob.holdout_refit = True
+        exact = prob.score(name, fit)["holdout_chi2"]
+        prob.holdout_refit = False
+        step = prob.score(name, fit)["holdout_chi2"]
+        assert step == pytest.approx(exact, rel=0.01), name
