@@ -208,10 +208,13 @@ def _mimo_disk_margin(L: ct.StateSpace, omega) -> dict:
 def loop_margins(ctrl: LQRController) -> dict:
     """Per-channel classical margins (other loops closed) and disk margins.
 
-    Each channel is broken at the plant input with the other loops closed.
-    ``gain_margin_up_db`` is the gain increase the loop tolerates (None when
-    unbounded, as for LQR), ``gain_margin_down_db`` the gain *reduction*
-    (negative dB; None when unbounded).
+    Each channel is broken at the plant input with the other loops closed
+    (:func:`~samara_ctrl.controllers.margins.channel_loop`).  The classical
+    margins are :func:`~samara_ctrl.controllers.margins.classical_margins`:
+    ``gain_margin_up_db`` is the gain increase the loop tolerates,
+    ``gain_margin_down_db`` the gain *reduction* (negative dB); None (with a
+    ``notes`` entry starting ``"inf"``) when unbounded -- never the round-off
+    value python-control reports at the integrator's pole ``z = 1``.
 
     Parameters
     ----------
@@ -221,32 +224,19 @@ def loop_margins(ctrl: LQRController) -> dict:
     Returns
     -------
     dict
-        For each input channel: ``gain_margin_up_db``, ``gain_margin_down_db``,
-        ``phase_margin_deg``, ``crossover_rad_s``, ``stability_margin``,
+        For each input channel the keys of ``classical_margins`` and
         ``disk_margin``, ``disk_gain_margin_db``, ``disk_phase_margin_deg``;
         and ``mimo_disk_margin`` for 2x2 loops.
     """
+    from .margins import channel_loop, classical_margins
     nyq = math.pi / ctrl.dt
     omega = np.logspace(-2, math.log10(nyq * 0.999), 600)
     out = {}
-    A, B, K = ctrl.A_aug, ctrl.B_aug, ctrl.K
     for j, idx in enumerate(ctrl.inputs):
-        others = [k for k in range(len(ctrl.inputs)) if k != j]
-        Acl = A - B[:, others] @ K[others, :] if others else A
-        Lj = ct.ss(Acl, B[:, [j]], K[[j], :], [[0.0]], ctrl.dt)
-        gms, pms, sms, wgs, wps, wss = ct.stability_margins(Lj, returnall=True)
-        gms = np.atleast_1d(gms)
-        up = [g for g in gms if np.isfinite(g) and g > 1]
-        down = [g for g in gms if np.isfinite(g) and 0 < g < 1]
-        pms, wps = np.atleast_1d(pms), np.atleast_1d(wps)
-        k = int(np.argmin(np.abs(pms))) if pms.size else None
+        Lj = channel_loop(ctrl, j)
         dm, dgm, dpm = ct.disk_margins(Lj, omega)
         out[_IN_NAMES[idx]] = {
-            "gain_margin_up_db": float(20 * np.log10(min(up))) if up else None,
-            "gain_margin_down_db": float(20 * np.log10(max(down))) if down else None,
-            "phase_margin_deg": float(pms[k]) if k is not None else None,
-            "crossover_rad_s": float(wps[k]) if k is not None else None,
-            "stability_margin": float(np.min(sms)) if np.size(sms) else None,
+            **classical_margins(Lj),
             "disk_margin": float(dm),
             "disk_gain_margin_db": float(dgm) if np.isfinite(dgm) else None,
             "disk_phase_margin_deg": float(dpm) if np.isfinite(dpm) else None,

@@ -129,6 +129,26 @@ def test_lqr_designs_stable_with_margins(cp, loop):
     assert ss.dt == 0.02 and ss.noutputs == len(c.inputs)
 
 
+@pytest.mark.parametrize("loop", ["pitch", "heave", "mimo"])
+def test_lqr_gain_margins_are_conventional(cp, loop):
+    """No -179 dB round-off at the integrator's pole z = 1: an unbounded margin is None
+    with an 'inf' note, and a finite upper margin is where k L puts a closed-loop pole
+    on the unit circle."""
+    import control as ct
+    from samara_ctrl.controllers.margins import channel_loop
+    c = design_lqr(cp, loop)
+    m = c.margins()
+    for j, ch in enumerate(c.summary()["inputs"]):
+        down, up = m[ch]["gain_margin_down_db"], m[ch]["gain_margin_up_db"]
+        assert down is None and m[ch]["notes"]["gain_margin_down_db"].startswith("inf")
+        assert up is not None and 0 < up < 40
+        L = channel_loop(c, j)
+        for k, stable in ((0.999, True), (1.001, False)):
+            g = 10 ** (up / 20) * k
+            poles = ct.feedback(g * L, 1).poles()
+            assert bool(np.all(np.abs(poles) < 1)) is stable, (ch, k)
+
+
 @pytest.mark.parametrize("controller", ["lqr", "mpc"])
 @pytest.mark.parametrize("scenario", ["heave-step", "pitch-step", "gust"])
 def test_scenarios_hold(scenario, controller):
