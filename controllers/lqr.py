@@ -31,8 +31,13 @@ import numpy as np
 from .actuators import CL_STATES
 from .loops import _CHANNELS, _IN_NAMES, _OUT_NAMES, DEFAULT_SCALES, box_limits, channels  # noqa: F401
 from .reachability import ReferenceTargets, _Targeting
+from samara_ctrl.errors import SolverError
 
-__all__ = ["LQRController", "design_lqr", "loop_margins", "DEFAULT_SCALES"]
+__all__ = ["LQRController", "LQRDesignError", "design_lqr", "loop_margins", "DEFAULT_SCALES"]
+
+
+class LQRDesignError(SolverError):
+    """No stabilising LQR exists for the loop at this operating point (the message says why)."""
 
 
 def _no_weight(x_ref, u_ref):
@@ -289,6 +294,15 @@ def design_lqr(cplant, loop: str = "pitch", *, dt: float = 0.02, trim=None,
             q[i] *= 10.0
     Q = np.diag(1.0 / np.asarray(q) ** 2)
     R = np.diag([1.0 / sc[_IN_NAMES[i]] ** 2 for i in ins])
-    K, _, _ = ct.dlqr(A_aug, B_aug, Q, R)
+    try:
+        K, _, _ = ct.dlqr(A_aug, B_aug, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        eig = np.linalg.eigvals(np.asarray(lin.A)[:4, :4])
+        raise LQRDesignError(
+            f"no {loop} LQR for {cplant.params.name!r} at psi = {math.degrees(tr.psi):.4g} deg, "
+            f"C_D0 = {tr.cd0:.4g}: the discrete Riccati equation has no finite solution "
+            f"({exc}); the trim's fastest mode is {max(abs(eig)):.3g} rad/s against the "
+            f"{1 / dt:.3g} Hz sampling, so design at another operating point, a shorter dt or "
+            f"another loop") from None
     return LQRController(loop, cplant, tr, float(dt), np.asarray(K), A_aug, B_aug, list(outs),
                          list(ins), Q, R)

@@ -188,3 +188,18 @@ def test_cli_unreachable_reference_is_one_line_error(capsys):
     err = capsys.readouterr().err
     assert rc == 1 and err.count("\n") == 1
     assert "not reachable" in err and "reachable v0 range is [" in err
+
+
+def test_lqr_without_a_riccati_solution_is_a_clear_error():
+    """psi = -17 deg, C_D0 = 4e-4 (norberg): the 312 rad/s pitch mode at 50 Hz has no
+    finite DARE solution; the toolbox says so instead of numpy's LinAlgError."""
+    import math
+    from samara_ctrl.controllers.lqr import LQRDesignError
+    from samara_ctrl.errors import SolverError
+    from samara_ctrl.plant import trim
+    cp = controlled_plant("norberg")
+    tr = trim(cp.params, math.radians(-17), 4e-4)
+    with pytest.raises(LQRDesignError, match=r"no pitch LQR for 'norberg' at psi = -17 deg.*"
+                                             r"Riccati.*312 rad/s") as e:
+        design_lqr(cp, "pitch", trim=tr)
+    assert isinstance(e.value, SolverError)
