@@ -5,7 +5,7 @@
    default) and by refitting every fold (``refit_folds=True``, the previous scheme),
    interleaved, median of ``--repeat`` runs each; the exponent of a power law fitted to
    the medians (target: <= 1.3 for the default).
-2. The whole command ``samara-ctrl discover --specimen norberg f0.csv f1.csv f2.csv``
+2. The whole command ``samara-ctrl discover norberg f0.csv f1.csv f2.csv``
    in a fresh process (imports, integrator construction, the fit, the JSON), median of
    ``--repeat`` runs after one warm-up (target: median <= 10 s).
 
@@ -79,7 +79,7 @@ def cli(repeat):
             p = Path(tmp) / f"f{j}.csv"
             fl.to_csv(p)
             paths.append(str(p))
-        cmd = [sys.executable, "-m", "samara_ctrl", "discover", "--specimen", "norberg",
+        cmd = [sys.executable, "-m", "samara_ctrl", "discover", "norberg",
                *paths, "--quiet", "--json", str(Path(tmp) / "d.json"), "--force"]
         env = dict(os.environ)
         times = []

@@ -18,10 +18,25 @@ from samara_ctrl.errors import SamaraError
 from samara_ctrl.output_files import atomic_write, check_outputs, save_figure
 
 EXIT_ERROR = 1
+#: Exit status of a command that ran but whose verdict is negative: a closed loop whose
+#: criteria fail, a report of an unstable equilibrium.
+EXIT_VERDICT = 3
+
+
+#: ``--json -`` writes the JSON to stdout.
+STDOUT = "-"
 
 
 class CLIError(SamaraError):
     """A user-facing error: printed as one line, exit status 1."""
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("samara-ctrl")
+    except PackageNotFoundError:              # a checkout that was never installed
+        return "unknown (not installed)"
 
 
 def _specimen(arg):
@@ -36,6 +51,8 @@ def _deg(arg: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number of degrees, got {arg!r}") from None
     if not math.isfinite(val):
         raise argparse.ArgumentTypeError(f"expected a finite number of degrees, got {arg!r}")
+    if not -90.0 < val < 90.0:
+        raise argparse.ArgumentTypeError(f"psi must be in (-90, 90) deg, got {arg} deg")
     return val
 
 
@@ -75,9 +92,10 @@ def _fmt_matrix(name, M, rows, cols):
 def cmd_trim(args):
     from samara_ctrl.plant import trim
     p = _specimen(args.specimen)
+    outs = _json_outputs(args)
     tr = trim(p, psi=math.radians(args.psi), cd0=args.cd0, method=args.method)
     if args.json:
-        print(tr.to_json(indent=2))
+        _emit_json(tr.to_dict(), args.json, outs)
     else:
         print(tr)
 
@@ -85,17 +103,18 @@ def cmd_trim(args):
 def cmd_linearize(args):
     from samara_ctrl.plant import linearize, trim
     p = _specimen(args.specimen)
+    outs = _json_outputs(args)
     tr = trim(p, psi=math.radians(args.psi), cd0=args.cd0)
     lin = linearize(tr)
     eig = np.linalg.eigvals(lin.A)
     eig = eig[np.argsort(eig.real)]
     names = dict(states=lin.state_labels, inputs=lin.input_labels, outputs=lin.output_labels)
     if args.json:
-        print(json.dumps({
+        _emit_json({
             "trim": tr.to_dict(), **names,
             "A": lin.A.tolist(), "B": lin.B.tolist(), "C": lin.C.tolist(), "D": lin.D.tolist(),
             "eigenvalues": [{"real": float(e.real), "imag": float(e.imag)} for e in eig],
-        }, indent=2))
+        }, args.json, outs)
         return
     print(f"Linearisation of {p.name!r} about its trim (deviation variables, SI units):")
     print(f"  theta={tr.theta_deg:.3f} deg, phi_dot={tr.phi_dot_rev_s:.3f} rev/s, "
@@ -145,20 +164,42 @@ def cmd_simulate(args):
         _save_plot(figure, outs["--plot"], args.plot, 120)
 
 
+def _json_outputs(args, inputs=()):
+    """The checked ``--json`` output of a command whose only output it is (``-``: stdout)."""
+    path = None if args.json in (None, STDOUT) else args.json
+    return check_outputs({"--json": path}, [args.specimen, *inputs], force=args.force)
+
+
+def _emit_json(obj, shown, outs):
+    """``--json -``: print ``obj`` as JSON; ``--json PATH``: write it there."""
+    if shown == STDOUT:
+        print(json.dumps(obj, indent=2))
+    else:
+        _write_json(obj, shown, outs)
+
+
 def _write_json(obj, shown, outs):
-    """Write ``obj`` as JSON to the checked ``--json`` output, if ``shown`` names one, and say so."""
-    if shown:
+    """Write ``obj`` as JSON to the checked ``--json`` output, if ``shown`` names a file, and say
+    so; ``-`` prints it to stdout (the command's summary then goes to stderr)."""
+    if shown == STDOUT:
+        print(json.dumps(obj, indent=1, default=str))
+    elif shown:
         with atomic_write(outs["--json"]) as fh:
             json.dump(obj, fh, indent=1)
-        print(f"  wrote {shown}")
+        print(f"  wrote {shown}", file=sys.stderr if shown == STDOUT else sys.stdout)
 
 
-def _save_plot(make_figure, path, shown, dpi):
+def _say(args):
+    """Where a command's summary goes: stderr when ``--json -`` claims stdout."""
+    return sys.stderr if getattr(args, "json", None) == STDOUT else sys.stdout
+
+
+def _save_plot(make_figure, path, shown, dpi, file=None):
     """Draw ``make_figure()`` off-screen (Agg), save it to ``path`` and say so."""
     import matplotlib
     matplotlib.use("Agg")
     save_figure(make_figure(), path, dpi=dpi)
-    print(f"  wrote {shown}")
+    print(f"  wrote {shown}", file=file or sys.stdout)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -179,32 +220,43 @@ def cmd_report(args):
         raise CLIError(f"no equilibrium for {d['specimen']!r} (report written to {args.out}): "
                        f"{d['error']}")
     crit = d["criteria"]
-    failing = [k for k, c in crit.items() if not c["holds"]]
+    failing = [k for k, c in crit.items() if not c["holds"] and c.get("applies", True)]
+    na = [k for k, c in crit.items() if not c.get("applies", True)]
     print(f"{d['specimen']}: {'STABLE' if d['stable'] else 'UNSTABLE'}; dominant eigenvalue "
           f"{d['dominant_eigenvalue']['real']:.3f}, rise time {d['rise_time']:.3f} s; "
-          f"criteria failing: {', '.join(failing) if failing else 'none'}")
+          f"criteria failing: {', '.join(failing) if failing else 'none'}"
+          + (f"; not applicable at psi != 0 (derived for psi = 0): {', '.join(na)}" if na else ""))
+    return 0 if d["stable"] else EXIT_VERDICT
 
 
 def cmd_closed_loop(args):
     from samara_ctrl.closed_loop import run_scenario
-    outs = check_outputs({"--json": args.json, "--csv": args.csv, "--plot": args.plot},
+    if args.solver is not None and args.controller != "mpc":
+        raise CLIError(f"--solver applies to --controller mpc only (got --controller "
+                       f"{args.controller}); drop --solver")
+    json_path = None if args.json == STDOUT else args.json
+    outs = check_outputs({"--json": json_path, "--csv": args.csv, "--plot": args.plot},
                          [args.specimen], force=args.force)
+    say = _say(args)
     out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,
                        t_end=args.t_end, solver=args.solver)
     m, res = out["metrics"], out["result"]
     verdict = "criteria HOLD" if m["criteria_hold"] else "criteria FAIL"
-    print(f"{m['specimen']} {m['scenario']} with {m['controller']} (loop {m['loop']}): {verdict}")
+    print(f"{m['specimen']} {m['scenario']} with {m['controller']} (loop {m['loop']}): {verdict}",
+          file=say)
     if m["scenario"] == "gust":
         pd, ol = m["peak_deviation"], m["open_loop_peak_deviation"]
         print(f"  peak deviation: theta {pd['theta_deg']:.3f} deg (open loop {ol['theta_deg']:.3f}),"
-              f" v0 {pd['v0']:.4f} m/s (open loop {ol['v0']:.4f})")
+              f" v0 {pd['v0']:.4f} m/s (open loop {ol['v0']:.4f})", file=say)
     else:
         st = m["settling_time"]
         print(f"  settling time {'never' if st is None else f'{st:.3f} s'}, overshoot "
-              f"{m['overshoot']:.1f} %, steady error {m['steady_error']:.4g} {m['steady_error_unit']}")
+              f"{m['overshoot']:.1f} %, steady error {m['steady_error']:.4g} {m['steady_error_unit']}",
+              file=say)
     s = m["solve_time_ms"]
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
-          f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms")
+          f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms",
+          file=say)
     _write_json(m, args.json, outs)
     if args.csv:
         r = res.response
@@ -214,7 +266,7 @@ def cmd_closed_loop(args):
             for i in range(r.time.size):
                 wr.writerow([f"{r.time[i]:.6g}"] + [f"{v:.10g}" for v in r.states[:, i]]
                             + [f"{v:.10g}" for v in r.inputs[:, i]])
-        print(f"  wrote {args.csv}")
+        print(f"  wrote {args.csv}", file=say)
     if args.plot:
         def figure():
             from samara_ctrl.controllers import controlled_plant
@@ -225,7 +277,8 @@ def cmd_closed_loop(args):
             return plot_closed_loop(runs, controlled_plant(args.specimen),
                                     title=f"{m['specimen']}: {m['scenario']}, {m['controller']} "
                                           f"(loop {m['loop']}) - {verdict}")
-        _save_plot(figure, outs["--plot"], args.plot, 100)
+        _save_plot(figure, outs["--plot"], args.plot, 100, file=say)
+    return 0 if m["criteria_hold"] else EXIT_VERDICT
 
 
 def _sigma(text):
@@ -249,9 +302,15 @@ def _sigma(text):
 def cmd_discover(args):
     from samara_ctrl.discovery import Discovery
     from samara_ctrl.flightdata import read_data_csv
-    outs = check_outputs({"--json": args.json, "--plot": args.plot,
+    _discover_specimen(args)
+    json_path = None if args.json == STDOUT else args.json
+    outs = check_outputs({"--json": json_path, "--plot": args.plot,
                           "--plot-residuals": args.plot_residuals},
                          [args.specimen, *args.data], force=args.force)
+    stream = _say(args)
+
+    def say(*a):
+        print(*a, file=stream)
     flights = [fl for p in args.data for fl in read_data_csv(p)]
     kinds = {fl.is_steady for fl in flights}
     if len(kinds) > 1:
@@ -265,35 +324,50 @@ def cmd_discover(args):
                        "to steady rows")
     d = Discovery(args.specimen, progress=not args.quiet).fit(flights, sigma=args.sigma)
     r = d.report()
-    print(f"verdict: {r['verdict']}; effect: {r['effect']}")
-    print(f"  {r['verdict_text']}")
+    say(f"verdict: {r['verdict']}; effect: {r['effect']}")
+    say(f"  {r['verdict_text']}")
     for k, v in r["parameters"].items():
         sd = v["stderr"]
-        print(f"  {k} = {v['estimate']:.6g}" + (f" +- {sd:.2g}" if sd is not None else ""))
-    print(f"  held-out gap (normalised RMS, all channels): {r['gap_before']['all']:.4g} -> "
+        say(f"  {k} = {v['estimate']:.6g}" + (f" +- {sd:.2g}" if sd is not None else ""))
+    say(f"  held-out gap (normalised RMS, all channels): {r['gap_before']['all']:.4g} -> "
           f"{r['gap_after']['all']:.4g}; noise floor {r['noise_floor']['all']:.4g}")
     loc = r["localisation"]
-    print(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
+    say(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
           f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
     corr = r.get("correction")
     if corr:
         sel = [t for t in corr["terms"] if t["selected"]]
-        print(f"  sparse correction of the {corr['equation']} equation (a hypothesis, not a "
+        say(f"  sparse correction of the {corr['equation']} equation (a hypothesis, not a "
               f"named effect): " + (", ".join(
                   f"{t['name']} ({t['symbol']}) {t['coefficient']:.4g} +- {t['stderr']:.2g} "
                   f"{t['unit']}, selected in {100 * t['frequency']:.0f} % of resamples"
                   for t in sel) or "no term is selected stably"))
     if args.suggest_experiment:
         s = d.suggest_experiment()
-        print("  next experiment: " + (s.text if s is not None else
+        say("  next experiment: " + (s.text if s is not None else
                                        "none needed (one adequate effect, nothing equivalent "
                                        "or indistinguishable)"))
         r = d.report()
     _write_json(r, args.json, outs)
     if args.plot:
-        _save_plot(d.plot, outs["--plot"], args.plot, 100)
+        _save_plot(d.plot, outs["--plot"], args.plot, 100, file=stream)
     if args.plot_residuals:
-        _save_plot(d.plot_localisation, outs["--plot-residuals"], args.plot_residuals, 100)
+        _save_plot(d.plot_localisation, outs["--plot-residuals"], args.plot_residuals, 100,
+                   file=stream)
+
+
+def _discover_specimen(args):
+    """``discover SPECIMEN DATA.csv ...``; the older ``--specimen SPEC`` still works (noted)."""
+    if args.specimen_option is not None:
+        print("samara-ctrl: note: 'discover --specimen SPEC' is deprecated; give the specimen "
+              "first, as in every other subcommand: samara-ctrl discover SPEC DATA.csv ...",
+              file=sys.stderr)
+        args.specimen, args.data = args.specimen_option, list(args.items)
+        return
+    if len(args.items) < 2 or args.items[0].lower().endswith(".csv"):
+        raise CLIError("discover needs the specimen first, then one or more data CSVs: "
+                       "samara-ctrl discover SPECIMEN DATA.csv [DATA.csv ...]")
+    args.specimen, args.data = args.items[0], list(args.items[1:])
 
 
 def _force(sp):
@@ -308,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Samara autorotation model: trim, linearisation, simulation and stability report "
                     "(McConnell & Das 2023). SPECIMEN is a catalogue name (samara-1 ... "
                     "samara-5, norberg, holden-1, holden-2) or a specimen .toml path.")
+    parser.add_argument("--version", action="version", version=f"samara-ctrl {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def common(sp):
@@ -319,13 +394,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("trim", help="steady autorotation")
     common(sp)
-    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="the trim as JSON: to stdout ('-' or no value) or to the file OUT")
+    _force(sp)
     sp.add_argument("--method", choices=["paper", "newton"], default="paper")
     sp.set_defaults(func=cmd_trim)
 
     sp = sub.add_parser("linearize", help="exact linearisation about the trim")
     common(sp)
-    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="the linearisation as JSON: to stdout ('-' or no value) or to OUT")
+    _force(sp)
     sp.set_defaults(func=cmd_linearize)
 
     sp = sub.add_parser("simulate", help="transient simulation (CVODES)")
@@ -359,22 +438,27 @@ def build_parser() -> argparse.ArgumentParser:
                          "mimo for gust)")
     sp.add_argument("--solver", default=None, help="MPC solver (see samara_ctrl.controllers.mpc)")
     sp.add_argument("--t-end", type=_positive, default=4.0, metavar="S", help="duration (s)")
-    sp.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="write the metrics as JSON to OUT ('-' or no value: stdout, and the "
+                         "summary to stderr)")
     sp.add_argument("--csv", metavar="OUT", help="write t, states and inputs (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a six-panel plot")
     _force(sp)
     sp.set_defaults(func=cmd_closed_loop)
 
     sp = sub.add_parser("discover", help="find the effect the model misses in flight data")
-    sp.add_argument("--specimen", required=True, metavar="SPEC",
-                    help="specimen .toml (or catalogue name) with the nominal values")
-    sp.add_argument("data", nargs="+", metavar="DATA.csv",
-                    help="one CSV per flight (header with 't'), or steady data (no 't' column, "
+    sp.add_argument("items", nargs="+", metavar="SPECIMEN DATA.csv",
+                    help="the specimen (catalogue name or .toml) with the nominal values, then "
+                         "one CSV per flight (header with 't'), or steady data (no 't' column, "
                          "one row per measured equilibrium)")
+    sp.add_argument("--specimen", dest="specimen_option", default=None, metavar="SPEC",
+                    help="deprecated: the specimen as an option (give it first instead)")
     sp.add_argument("--sigma", type=_sigma, default=None, metavar="CH=REL,...",
                     help="steady data: relative noise per channel, e.g. "
                          "theta=0.01,phi_dot=0.02,v0=0.03 (default: unknown, estimated)")
-    sp.add_argument("--json", metavar="OUT", help="write the result as JSON")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="write the result as JSON to OUT ('-' or no value: stdout, and the "
+                         "summary to stderr)")
     sp.add_argument("--plot", metavar="OUT.png", help="before/after overlay on held-out data")
     sp.add_argument("--plot-residuals", metavar="OUT.png",
                     help="localisation: the baseline residual / noise per channel and phase")
@@ -389,11 +473,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``samara-ctrl`` console script."""
+    """Entry point of the ``samara-ctrl`` console script.
+
+    Returns
+    -------
+    int
+        0; 1 for an error (one line on stderr); 2 for a usage error; 3
+        (:data:`EXIT_VERDICT`) when the command ran and its verdict is negative
+        (closed-loop criteria FAIL, an UNSTABLE report).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        args.func(args)
+        status = args.func(args) or 0
     except SamaraError as exc:           # every error the toolbox raises on purpose
         print(f"samara-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
@@ -403,7 +495,7 @@ def main(argv=None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"samara-ctrl: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_ERROR
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -292,7 +292,10 @@ ERROR_CASES = [
     ("psi-abc", ["trim", "norberg", "--psi", "abc"], 2,
      ["argument --psi", "expected a number of degrees, got 'abc'"]),
     ("psi-inf", ["linearize", "norberg", "--psi", "inf"], 2, ["argument --psi", "finite"]),
-    ("psi-90", ["trim", "norberg", "--psi", "90"], 1, ["'psi' must be in (-90, 90) deg"]),
+    # refused at the edge, echoing the degrees typed (was: "got 1.5708 rad")
+    ("psi-90", ["trim", "norberg", "--psi", "90"], 2, ["psi must be in (-90, 90) deg, got 90 deg"]),
+    ("psi-95", ["report", "norberg", "--psi", "95", "--out", "{tmp}"], 2,
+     ["psi must be in (-90, 90) deg, got 95 deg"]),
     ("method-bogus", ["trim", "norberg", "--method", "bogus"], 2,
      ["argument --method", "invalid choice: 'bogus'"]),
     ("csv-unwritable", ["simulate", "norberg", "--t-end", "0.05", "--csv", "/nonexistent_dir/x.csv"],
@@ -362,3 +365,52 @@ def test_console_script_error(tmp_path):
                           cwd=tmp_path, timeout=120)
     assert proc.returncode == 1
     assert_one_line_error(proc.stderr, "unknown specimen 'nosuch'")
+
+
+# ---------------------------------------------------------------- one grammar (issue #11)
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("samara-ctrl ")
+
+
+@pytest.mark.parametrize("sub", ["trim", "linearize"])
+def test_json_dash_and_path(capsys, tmp_path, sub):
+    rc, out, _ = run(capsys, sub, "norberg", "--json", "-")
+    assert rc == 0 and json.loads(out)
+    path = tmp_path / "o.json"
+    rc, out, _ = run(capsys, sub, "norberg", "--json", str(path))
+    assert rc == 0 and json.loads(path.read_text()) and f"wrote {path}" in out
+    rc, _, err = run(capsys, sub, "norberg", "--json", str(path))
+    assert rc == 1 and "exists" in err and len(err.strip().splitlines()) == 1
+
+
+def test_closed_loop_json_to_stdout_keeps_stdout_json(capsys):
+    rc, out, err = run(capsys, "closed-loop", "norberg", "--scenario", "heave-step",
+                       "--controller", "lqr", "--t-end", "2.5", "--json", "-")
+    assert rc in (0, 3)
+    assert json.loads(out)["scenario"] == "heave-step" and "heave-step with" in err
+
+
+def test_solver_with_lqr_is_an_error(capsys):
+    rc, _, err = run(capsys, "closed-loop", "norberg", "--scenario", "gust", "--controller",
+                     "lqr", "--solver", "ipopt")
+    assert rc == 1 and "--solver applies to --controller mpc only" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_failed_closed_loop_criteria_exit_3(capsys):
+    """The open loop does not track a heave step: criteria FAIL is exit status 3, not 0."""
+    rc, out, _ = run(capsys, "closed-loop", "norberg", "--scenario", "heave-step",
+                     "--controller", "open", "--t-end", "2.5")
+    assert "criteria FAIL" in out and rc == 3
+
+
+def test_discover_takes_the_specimen_first_and_notes_the_old_option(capsys, tmp_path):
+    from samara_ctrl.flightdata import generate_flight
+    p = tmp_path / "f.csv"
+    generate_flight("norberg", seed=1).to_csv(p)
+    rc, out, err = run(capsys, "discover", str(p), "--quiet")
+    assert rc == 1 and "needs the specimen first" in err
+    rc, out, err = run(capsys, "discover", "--specimen", "norberg", str(p), "--quiet")
+    assert rc == 0 and "deprecated" in err and "verdict:" in out

@@ -117,7 +117,7 @@ def commands(spec, tmp):
         "report": ["report", spec, "--out", tmp / "rep"],
         "closed-loop": ["closed-loop", spec, "--scenario", "heave-step", "--t-end", "2.5",
                         "--json", tmp / "c.json"],
-        "discover": ["discover", "--specimen", spec, tmp / "f.csv", "--quiet"],
+        "discover": ["discover", spec, tmp / "f.csv", "--quiet"],
     }
 
 
@@ -170,7 +170,7 @@ def test_bad_flight_file(capsys, tmp_path, csv_case):
     data.write_bytes(BAD_CSV[csv_case])
     inputs = [spec, data]
     hashes = [sha(p) for p in inputs]
-    rc, out, err = run(capsys, ["discover", "--specimen", spec, data, "--quiet",
+    rc, out, err = run(capsys, ["discover", spec, data, "--quiet",
                                 "--json", tmp_path / "out.json"])
     check(rc, err, inputs, hashes)
     assert rc != 0, f"bad flight {csv_case!r} was accepted:\n{out}"
@@ -189,7 +189,7 @@ OUTPUTS = {
 def base(sub, spec, data):
     return {"simulate": ["simulate", spec, "--t-end", "0.1"],
             "closed-loop": ["closed-loop", spec, "--scenario", "heave-step", "--t-end", "2.5"],
-            "discover": ["discover", "--specimen", spec, data, "--quiet"]}[sub]
+            "discover": ["discover", spec, data, "--quiet"]}[sub]
 
 
 CASES = [(sub, opt) for sub, opts in OUTPUTS.items() for opt in opts]

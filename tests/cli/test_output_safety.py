@@ -83,7 +83,7 @@ def test_simulate_plot_onto_its_specimen_through_a_symlink_is_refused(capsys, sp
 
 def test_discover_json_onto_a_flight_is_refused(capsys, flight_csv):
     before = digest(flight_csv)
-    rc, out, err = run(capsys, "discover", "--specimen", "norberg", flight_csv,
+    rc, out, err = run(capsys, "discover", "norberg", flight_csv,
                        "--json", flight_csv, "--quiet")
     one_line_error(rc, err, "--json", "is also an input")
     assert digest(flight_csv) == before
@@ -94,7 +94,7 @@ def test_discover_plot_onto_a_hard_link_of_the_specimen_is_refused(capsys, spec,
     hard = tmp_path / "hard.png"
     os.link(spec, hard)
     before = digest(spec)
-    rc, out, err = run(capsys, "discover", "--specimen", spec, flight_csv, "--plot", hard,
+    rc, out, err = run(capsys, "discover", spec, flight_csv, "--plot", hard,
                        "--force", "--quiet")
     one_line_error(rc, err, "--plot", "is also an input")
     assert digest(spec) == before
@@ -134,7 +134,7 @@ def test_simulate_csv_and_plot_on_one_path_is_refused(capsys, tmp_path):
     ["simulate", "norberg", "--t-end", "0.2", "--csv"],
     ["simulate", "norberg", "--t-end", "0.2", "--plot"],
     ["closed-loop", "norberg", "--scenario", "heave-step", "--json"],
-    ["discover", "--specimen", "norberg", "FLIGHT", "--json"],
+    ["discover", "norberg", "FLIGHT", "--json"],
 ])
 def test_existing_output_is_kept_without_force(capsys, tmp_path, flight_csv, argv):
     target = tmp_path / "existing.out"

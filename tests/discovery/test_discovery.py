@@ -126,7 +126,7 @@ def test_cli_discover(tmp_path, capsys):
         paths.append(str(p))
     before = [open(p, "rb").read() for p in paths]
     out = tmp_path / "d.json"
-    rc = main(["discover", "--specimen", "norberg", *paths, "--json", str(out), "--quiet",
+    rc = main(["discover", "norberg", *paths, "--json", str(out), "--quiet",
                "--plot", str(tmp_path / "d.png"), "--plot-residuals", str(tmp_path / "r.png")])
     assert rc == 0
     r = json.loads(out.read_text())
@@ -139,7 +139,7 @@ def test_cli_discover(tmp_path, capsys):
 def test_cli_discover_bad_csv_one_line(tmp_path, capsys):
     p = tmp_path / "bad.csv"
     p.write_text("t,thetta\n0,0.1\n")
-    rc = main(["discover", "--specimen", "norberg", str(p), "--quiet"])
+    rc = main(["discover", "norberg", str(p), "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1 and "bad.csv" in err and "thetta" in err
 

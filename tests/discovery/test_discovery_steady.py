@@ -238,7 +238,7 @@ def test_cli_discover_steady_csv(tmp_path, capsys):
     write_steady_csv(rows("updraft", seed=2), p)
     before = p.read_bytes()
     out = tmp_path / "d.json"
-    rc = main(["discover", "--specimen", "norberg", str(p), "--json", str(out), "--quiet",
+    rc = main(["discover", "norberg", str(p), "--json", str(out), "--quiet",
                "--plot", str(tmp_path / "d.png")])
     assert rc == 0
     r = json.loads(out.read_text())
@@ -251,18 +251,18 @@ def test_cli_discover_steady_csv(tmp_path, capsys):
 def test_cli_sigma_option(tmp_path, capsys):
     p = tmp_path / "steady.csv"
     write_steady_csv(rows("none"), p)
-    rc = main(["discover", "--specimen", "norberg", str(p), "--quiet", "--sigma", "theta=0.01"])
+    rc = main(["discover", "norberg", str(p), "--quiet", "--sigma", "theta=0.01"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1 and "phi_dot" in err
     with pytest.raises(SystemExit) as exc:            # argparse: one line, status 2
-        main(["discover", "--specimen", "norberg", str(p), "--quiet", "--sigma", "v0=-1"])
+        main(["discover", "norberg", str(p), "--quiet", "--sigma", "v0=-1"])
     assert exc.value.code == 2 and "must be > 0" in capsys.readouterr().err
 
 
 def test_cli_too_few_steady_rows_is_one_line(tmp_path, capsys):
     p = tmp_path / "one.csv"
     write_steady_csv(rows("none")[:1], p)
-    rc = main(["discover", "--specimen", "norberg", str(p), "--quiet"])
+    rc = main(["discover", "norberg", str(p), "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1 and "too few" in err
 
@@ -271,7 +271,7 @@ def test_cli_rejects_a_mix_of_steady_and_transient(tmp_path, capsys):
     a, b = tmp_path / "s.csv", tmp_path / "f.csv"
     write_steady_csv(rows("none"), a)
     generate_flight("norberg").to_csv(b)
-    rc = main(["discover", "--specimen", "norberg", str(a), str(b), "--quiet"])
+    rc = main(["discover", "norberg", str(a), str(b), "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and "not both" in err
 

@@ -96,7 +96,7 @@ def test_cli_suggest_experiment(tmp_path, capsys):
         generate_flight("norberg", "v0_bias", 0.1, seed=j, x0=X0S[j]).to_csv(p)
         paths.append(p)
     out = tmp_path / "d.json"
-    rc = main(["discover", "--specimen", "norberg", *map(str, paths), "--quiet",
+    rc = main(["discover", "norberg", *map(str, paths), "--quiet",
                "--suggest-experiment", "--json", str(out)])
     text = capsys.readouterr().out
     assert rc == 0
@@ -108,7 +108,7 @@ def test_cli_suggest_experiment(tmp_path, capsys):
 def test_cli_suggest_experiment_refuses_steady_rows(tmp_path, capsys):
     p = tmp_path / "rows.csv"
     p.write_text("theta,phi_dot,v0,psi\n0.35,83.6,-0.83,0\n0.36,80.0,-0.85,0.05\n")
-    rc = main(["discover", "--specimen", "norberg", str(p), "--quiet", "--suggest-experiment"])
+    rc = main(["discover", "norberg", str(p), "--quiet", "--suggest-experiment"])
     err = capsys.readouterr().err
     assert rc != 0 and "--suggest-experiment applies to flights" in err
     assert len(err.strip().splitlines()) == 1

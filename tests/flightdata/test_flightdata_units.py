@@ -92,7 +92,7 @@ def test_steady_rows_in_a_foreign_unit_are_refused(tmp_path, capsys, channel, fa
     path = tmp_path / "steady.csv"
     write_steady_csv([scaled(r, channel, factor) for r in generate_steady("norberg", psi=PSI)],
                      path)
-    rc = main(["discover", "--specimen", "norberg", str(path), "--quiet"])
+    rc = main(["discover", "norberg", str(path), "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1
     assert f"{path}: {channel} looks like {unit}: its median over the file's 5 rows" in err
@@ -168,7 +168,7 @@ def test_the_same_file_twice_is_refused(tmp_path, capsys):
     a = tmp_path / "a.csv"
     short_flight().to_csv(a)
     short_flight(seed=1).to_csv(tmp_path / "b.csv")
-    rc = main(["discover", "--specimen", "norberg", str(a), str(tmp_path / "b.csv"), str(a),
+    rc = main(["discover", "norberg", str(a), str(tmp_path / "b.csv"), str(a),
                "--quiet"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1

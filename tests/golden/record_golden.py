@@ -47,7 +47,7 @@ def _cli(*argv):
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         rc = main([str(a) for a in argv])
-    if rc != 0:
+    if rc not in (0, 3):                 # 3: ran, negative verdict (open-loop criteria FAIL)
         raise RuntimeError(f"samara-ctrl {' '.join(map(str, argv))} exited {rc}")
     return out.getvalue()
 
@@ -67,7 +67,7 @@ def run_all() -> dict:
             _cli("closed-loop", *argv, "--json", out)
             res[f"closed-loop/{name}"] = json.loads(out.read_text())
         out = tmp / "discover.json"
-        _cli("discover", "--specimen", "norberg", *FLIGHTS, "--quiet", "--json", out)
+        _cli("discover", "norberg", *FLIGHTS, "--quiet", "--json", out)
         res["discover/lev_lift"] = json.loads(out.read_text())
     return res
 
