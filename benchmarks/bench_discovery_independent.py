@@ -194,10 +194,10 @@ def outcome_column(res) -> str:
         return "error"
     if res["verdict_class"] == "unexplained":
         return "unexplained"
+    if res["verdict_class"] == "partially explained":   # nothing named, whatever is open
+        return "partial"
     if res["ambiguity"]:
         return "ambiguous"
-    if res["verdict_class"] == "partially explained":
-        return "partial"
     fams = res.get("families", res["named"])
     return "+".join(fams) if fams else "none"
 
@@ -224,28 +224,44 @@ def judge(res) -> dict:
         return out
     named = set(res.get("families", res["named"]))
     klass = {family_of(n) for n in res["ambiguity"]} | named
+    # a named effect counts as its reported exact equivalents too (v0 bias = updraft)
+    equiv = {}
+    for q in res.get("equivalences") or []:
+        a, b = (family_of(x) for x in q.get("effects", [])[:2])
+        equiv.setdefault(a, set()).add(b)
+        equiv.setdefault(b, set()).add(a)
+    alts = {frozenset(family_of(x) for x in alt.split("+")) for alt in res["ambiguity"]}
     truth = truth_set(fam)
     flagged = col in ("ambiguous", "partial", "unexplained")
+    # below the detection limit nothing can be asked of the data but not to name a wrong
+    # effect: none, or a residual reported as not explained
+    quiet = col in ("none", "partial", "unexplained")
     if fam == "none":
         out["correct"] = col == "none"
     elif fam == "out_of_library":
         out["correct"] = col in ("partial", "unexplained") or (below and col == "none")
     elif fam.startswith("two_effects:"):
-        out["both"] = named == truth
+        def same(n, t):
+            return n == t or t in equiv.get(n, ())
+        out["both"] = (len(named) == len(truth)
+                       and all(any(same(n, t) for n in named) for t in truth))
+        # ambiguous between pairs, the true pair among them: correct family, not "both named"
+        out["correct"] = out["both"] or (col == "ambiguous" and frozenset(truth) in alts)
         # the second effect below the detection limit on top of the first: one suffices
         each = tr.get("detectable_each")
         vals = list(each.values()) if isinstance(each, dict) else list(each or [])
         one_ok = bool(vals) and not all(vals)
-        out["correct"] = (named == truth or (below and col == "none")
+        out["correct"] = (out["correct"] or (below and quiet)
                           or (one_ok and bool(named) and named <= truth))
     else:
         out["correct"] = ((bool(named) and named <= truth) or
-                          (col == "ambiguous" and bool(truth & klass)) or (below and col == "none"))
+                          (col == "ambiguous" and bool(truth & klass)) or (below and quiet))
         if fam.startswith("equivalent:"):
             out["equivalence_reported"] = any(
                 {"updraft", "v0_bias"} <= set(q.get("effects", [])) for q in
                 (res.get("equivalences") or []))
-    out["wrong_name"] = bool(named) and not flagged and not named <= truth
+    out["wrong_name"] = (bool(named) and not flagged and not named <= truth
+                         and not all(n in truth or equiv.get(n, set()) & truth for n in named))
     if res["verdict_class"] is not None:
         ok = list(tr["expected_verdicts"]) + (["explained"] if below else [])
         out["adequacy_ok"] = res["verdict_class"] in ok
@@ -302,6 +318,10 @@ def summarise(results, wall, up_before, up_after, n_all):
     two = [j for r, j in ok if r["truth"]["family"].startswith("two_effects")]
     if two:
         print(f"  two-effect datasets with both effects named: {_rate(sum(bool(j['both']) for j in two), len(two))}")
+        each = [(r, j) for r, j in ok if r["truth"]["family"].startswith("two_effects")
+                and all((r["truth"].get("detectable_each") or {"?": False}).values())]
+        print(f"    of those with each effect detectable on top of the other "
+              f"(snr_recal_each >= the limit): {_rate(sum(bool(j['both']) for _, j in each), len(each))}")
     eq = [j for r, j in ok if r["truth"]["family"].startswith("equivalent")]
     if eq:
         print(f"  v0-bias datasets with an equivalence reported: "

@@ -32,11 +32,8 @@ class CLIError(SamaraError):
 
 
 def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version("samara-ctrl")
-    except PackageNotFoundError:              # a checkout that was never installed
-        return "unknown (not installed)"
+    from samara_ctrl import __version__
+    return __version__
 
 
 def _specimen(arg):

@@ -23,6 +23,7 @@ from .noise import is_white
 from .selection import (SELECTION_RULE, at_bound_caution, compare_to_baseline, select,
                         select_added)
 from .structure import equivalence_words
+from .forward import SCREEN_KEEP, SCREEN_MIN_DROP, copy_twins, screened
 from .threads import single_blas_thread
 from . import followup
 
@@ -30,12 +31,6 @@ __all__ = ["Discovery", "MAX_EFFECTS", "SCREEN_KEEP", "SCREEN_MIN_DROP"]
 
 #: At most this many effects in one model (forward selection).
 MAX_EFFECTS = 3
-#: Candidates fitted in full at each stage, the best by the score test
-#: (:func:`~samara_ctrl.discovery.structure.screen`) ...
-SCREEN_KEEP = 4
-#: ... among those whose predicted chi2 drop is at least this (the BIC
-#: penalty of one parameter is ln n, about 7.5 for 1,800 samples).
-SCREEN_MIN_DROP = 1.0
 
 
 class Discovery:
@@ -239,29 +234,10 @@ class Discovery:
                   f"{scores[name]['holdout_chi2']:{what[3]}{what[2]}}  "
                   f"({time.perf_counter() - tc:.1f} s)")
 
-    def _screened(self, prob, fit, names, scores, parent="none"):
-        """The candidates worth a full fit at ``fit`` (score test; all of them for steady rows)."""
-        if prob.kind != "transient" or len(names) <= SCREEN_KEEP:
-            return list(names)
-        drop = prob.screen(fit, names)
-        keep = sorted((n for n in names if drop[n] >= SCREEN_MIN_DROP),
-                      key=lambda n: -drop[n])[:SCREEN_KEEP]
-        for n in names:
-            if n not in keep:
-                full = combine(parent, n)
-                scores[full] = {"identifiable": True, "screened_out": True, "bic": None,
-                                "holdout_chi2": None, "gap": None, "parameters": None,
-                                "predicted_chi2_drop": drop[n],
-                                "note": f"screened out: adding {n} to {parent} would lower "
-                                        f"chi2 by {drop[n]:.3g} (score test), less than the "
-                                        f"{SCREEN_KEEP} best"}
-        self._log(f"  screened ({parent}): " + ", ".join(f"{n} {drop[n]:.3g}" for n in
-                                                         sorted(drop, key=lambda n: -drop[n])))
-        return keep
-
     def _fit(self, flights, specimens, sigma):
         prob = self._problem(flights, specimens, sigma)
         fits, scores = {}, {}
+        self._twin_map = {}
         self._score(prob, "none", fits, scores)
         singles = []
         for name in self.candidate_names[1:]:
@@ -270,8 +246,11 @@ class Discovery:
             else:
                 scores[name] = prob.not_identifiable(name)
                 self._log(f"  {name:24s} not identifiable from this data")
-        for name in self._screened(prob, fits["none"], singles, scores):
+        keep, twins = screened(prob, fits["none"], singles, scores, log=self._log)
+        for name in keep:
             self._score(prob, name, fits, scores)
+        self._twin_map.update(twins)
+        copy_twins(self._twin_map, fits, scores)
         compare_to_baseline(scores)
         sel, self.noise_model_ = self._noise(prob, fits, scores, select)
         adequacy = self._adequacy(prob, sel.effect)
@@ -282,10 +261,12 @@ class Discovery:
             parent = sel.effect
             have = {e.name for e in candidate_effects(parent)}
             others = [n for n in singles if n not in have]
-            added = [combine(parent, n) for n in self._screened(prob, fits[parent], others,
-                                                                scores, parent)]
+            keep, twins = screened(prob, fits[parent], others, scores, parent, log=self._log)
+            added = [combine(parent, n) for n in keep]
             for name in added:
                 self._score(prob, name, fits, scores, warm=fits[parent])
+            self._twin_map.update(twins)
+            copy_twins(self._twin_map, fits, scores)
             compare_to_baseline(scores)
             new, model = self._noise(prob, fits, scores,
                                      lambda sc: select_added(sc, parent, added))
@@ -345,6 +326,7 @@ class Discovery:
                     scores[n]["bic"], scores[n]["holdout_chi2"] = scores[n]["raw"]
                 if not is_white(model):
                     prob.rescore(fits, scores, model)
+                copy_twins(self._twin_map, fits, scores)
                 compare_to_baseline(scores)
             return model
 
@@ -409,10 +391,9 @@ class Discovery:
                   **{k: s[k] for k in ("parent", "delta_bic_vs_parent",
                                        "holdout_improvement_vs_parent",
                                        "excess_removed_vs_parent",
-                                       "predicted_chi2_drop", "screened_out") if k in s},
-                  **({"identifiable": False, "note": s["note"]}
-                     if s.get("identifiable") is False else
-                     {"note": s["note"]} if s.get("screened_out") else {})}
+                                       "predicted_chi2_drop", "screened_out", "twin_of",
+                                       "note") if k in s},
+                  **({"identifiable": False} if s.get("identifiable") is False else {})}
                  for n, s in self.scores_.items()]
         noise = self.noise_model_ or {c: {"sigma": v, "rho": None} for c, v in
                                       self.noise_floor_.items() if c not in ("all", "note")}

@@ -85,8 +85,9 @@ class Selection:
     verdict: str = ""
 
 
-#: Held-out chi2 within this (relative) are a tie: equivalent effects predict the same.
-_TIE = 1e-6
+#: Held-out chi2 within this (relative) are a tie: equivalent effects predict the same
+#: (their fits differ only by the optimiser tolerance and the one-step folds).
+_TIE = 1e-3
 
 
 def _ranked(ok: list, scores: dict) -> list:

@@ -45,6 +45,9 @@ __all__ = ["EQUIVALENCE_TOL", "SEPARATION_TOL", "screen", "equivalences",
 EQUIVALENCE_TOL = 1e-5
 #: ``1 - |cos|`` above which an added channel separates two equivalent effects.
 SEPARATION_TOL = 1e-3
+#: One-step held-out folds: singular values below this (relative) are dropped, and a
+#: step larger than this many optimiser scales is not taken (the fold is refitted).
+LOO_RCOND, LOO_MAX_STEP = 1e-8, 1.0
 
 
 def projected(J0: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -71,7 +74,7 @@ def projected(J0: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return cols - Q @ (Q.T @ cols)
 
 
-def screen(r: np.ndarray, J0: np.ndarray, cols: dict) -> dict:
+def screen(r: np.ndarray, J0: np.ndarray, cols: dict, duplicates: dict | None = None) -> dict:
     """Predicted chi2 drop of adding each candidate column (the score test).
 
     Parameters
@@ -83,13 +86,17 @@ def screen(r: np.ndarray, J0: np.ndarray, cols: dict) -> dict:
     cols : dict
         ``{candidate: column (n,) or (n, m)}`` (several columns for a
         candidate with several parameters).
+    duplicates : dict, optional
+        Filled with ``{candidate: earlier candidate}`` for single columns
+        whose projections are parallel (``1 - |cos| <= EQUIVALENCE_TOL``):
+        added to this model they predict the same, so one fit serves both.
 
     Returns
     -------
     dict
         ``{candidate: predicted chi2 drop}`` (0 for a column in the span of ``J0``).
     """
-    out = {}
+    out, kept = {}, {}
     for name, c in cols.items():
         C = projected(J0, np.atleast_2d(np.asarray(c, float).T).T)
         norm = np.linalg.norm(C, axis=0)
@@ -98,6 +105,13 @@ def screen(r: np.ndarray, J0: np.ndarray, cols: dict) -> dict:
             continue
         coef, *_ = np.linalg.lstsq(C, r, rcond=None)
         out[name] = float(np.sum((C @ coef) ** 2))
+        if duplicates is not None and C.shape[1] == 1:
+            twin = next((k for k, v in kept.items()
+                         if 1.0 - _cos(C[:, 0], v) <= EQUIVALENCE_TOL), None)
+            if twin is not None:
+                duplicates[name] = twin
+            else:
+                kept[name] = C[:, 0]
     return out
 
 
@@ -178,8 +192,10 @@ def loo_values(design: dict, k: int) -> dict:
 
     Returns
     -------
-    dict
-        ``{symbol: value}`` (SI), clipped to the search bounds.
+    dict or None
+        ``{symbol: value}`` (SI), clipped to the search bounds; None when the
+        step exceeds :data:`LOO_MAX_STEP` optimiser scales (then one linear
+        step is not to be trusted and the fold is refitted).
     """
     J, r, ng, rows = design["J"], design["r"], design["ng"], design["rows"]
     start = int(sum(rows[:k]))
@@ -188,7 +204,9 @@ def loo_values(design: dict, k: int) -> dict:
     Jk = J[keep]
     cols = np.flatnonzero(np.any(Jk != 0.0, axis=0))
     step = np.zeros(J.shape[1])
-    step[cols] = np.linalg.lstsq(Jk[:, cols], -r[keep], rcond=None)[0]
+    step[cols] = np.linalg.lstsq(Jk[:, cols], -r[keep], rcond=LOO_RCOND)[0]
+    if np.max(np.abs(step[:ng])) > LOO_MAX_STEP:
+        return None                 # too far for one linear step: the caller refits the fold
     zg = np.clip(design["z"][:ng] + step[:ng], design["lb"], design["ub"])
     return {n: float(v) for n, v in zip(design["names"], zg * design["g_scale"])}
 
@@ -305,7 +323,8 @@ def screen_problem(prob, fit, names) -> dict:
     Returns
     -------
     dict
-        ``{name: predicted chi2 drop}`` (:func:`screen`).
+        ``drop``: ``{name: predicted chi2 drop}`` (:func:`screen`);
+        ``duplicates``: ``{name: earlier name}`` of exactly equivalent additions.
     """
     from samara_ctrl.plant.effects import EFFECTS
     syms = [EFFECTS[n].symbol for n in names]
@@ -313,7 +332,10 @@ def screen_problem(prob, fit, names) -> dict:
     m = d["rows"]["measured"]
     have = list(fit.parameters)
     J0 = np.column_stack([d["G"][m][:, [d["names"].index(s) for s in have]], d["N"][m]])
-    return screen(d["r"], J0, {n: d["G"][m][:, d["names"].index(s)] for n, s in zip(names, syms)})
+    dup = {}
+    drops = screen(d["r"], J0, {n: d["G"][m][:, d["names"].index(s)]
+                                for n, s in zip(names, syms)}, dup)
+    return {"drop": drops, "duplicates": dup}
 
 
 def equivalences_problem(prob, fit, names) -> list:

@@ -383,11 +383,12 @@ class TransientProblem(Problem):
         else:
             res = [None] * len(self.data)
             for tr_idx, k in self.folds():
-                if self.holdout_refit or fit.design is None:
+                values = None          # one Gauss-Newton step without flight k, or a refit
+                if not self.holdout_refit and fit.design is not None:
+                    values = loo_values(fit.design, k)
+                if values is None:
                     values = self.fit(name, tr_idx, init=(fit.parameters, [
                         fit.nuisance[j] for j in tr_idx])).parameters
-                else:                    # one Gauss-Newton step without flight k
-                    values = loo_values(fit.design, k)
                 held = FitResult(name, values, {}, {}, 0, 0, 0, 0, True, "", [])
                 held.nuisance = [self._refit_nuisance(held, k)]
                 res[k] = self.residuals(held, [k])[0]

@@ -140,7 +140,13 @@ def test_robust_standard_errors_widen_under_coloured_noise():
 def test_screened_candidates_carry_the_score_test():
     d = fitted("levw", lambda: two_effect_flights({"k_levl": 1.2}, w=0.12, seed=3))
     out = [c for c in d.result_.candidates if c.get("screened_out")]
-    assert out and all(c["predicted_chi2_drop"] >= 0 and "score test" in c["note"] for c in out)
+    assert out and all(c["predicted_chi2_drop"] >= 0 and ("score test" in c["note"] or
+                                                          "imitates exactly" in c["note"])
+                       for c in out)
+    # an exact equivalent is never fitted a second time: scored as its twin or screened with it
+    v0b = [c for c in d.result_.candidates if c["name"].endswith("v0_bias")]
+    assert v0b and all("predicts exactly what" in c["note"] or "imitates exactly" in c["note"]
+                       for c in v0b)
 
 
 def test_score_test_predicts_a_small_effect_s_chi2_drop():
@@ -149,7 +155,7 @@ def test_score_test_predicts_a_small_effect_s_chi2_drop():
     from samara_ctrl.discovery.transient import TransientProblem
     prob = TransientProblem(as_params("norberg"), flights)
     base = prob.fit("none")
-    pred = prob.screen(base, ["updraft"])["updraft"]
+    pred = prob.screen(base, ["updraft"])["drop"]["updraft"]
     actual = base.chi2 - prob.fit("updraft").chi2
     assert actual > 50
     assert pred == pytest.approx(actual, rel=0.2)
