@@ -112,3 +112,19 @@ def test_cli_suggest_experiment_refuses_steady_rows(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc != 0 and "--suggest-experiment applies to flights" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_sample_flights_in_examples_data(tmp_path, capsys):
+    """The sample flights shipped in examples/data (written by the separately written model
+    with a lift-only LEV gain 1.15 and a 0.05 m/s updraft) give the documented answer."""
+    from pathlib import Path
+    data = sorted((Path(__file__).resolve().parents[2] / "examples" / "data").glob("flight_*.csv"))
+    assert len(data) == 3
+    out = tmp_path / "d.json"
+    rc = main(["discover", "norberg", *map(str, data), "--quiet", "--json", str(out)])
+    capsys.readouterr()
+    r = json.loads(out.read_text())
+    assert rc == 0 and r["verdict"] == "explained"
+    assert r["effects"] == ["lev_lift_only", "updraft"]
+    assert abs(r["parameters"]["k_levl"]["estimate"] - 1.15) < 0.02
+    assert abs(r["parameters"]["w"]["estimate"] - 0.05) < 0.005
