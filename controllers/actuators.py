@@ -195,16 +195,50 @@ class ControlledPlant:
                      inputs=list(CL_INPUTS), outputs=list(CL_STATES),
                      name=f"{self.params.name}_controlled_lin")
 
-    def nlsys(self) -> ct.NonlinearIOSystem:
-        """The controlled plant as one python-control system (compiled RHS)."""
-        f, p = self.f, self.p
+    def nlsys(self, *, lambda_output: bool = False, name: str | None = None) -> ct.NonlinearIOSystem:
+        """The controlled plant as one continuous python-control system (compiled RHS).
+
+        Parameters
+        ----------
+        lambda_output : bool, optional
+            Add the model's output ``lambda`` (Eq. 14) after the states.  Off
+            by default, so that the outputs are exactly the states, as
+            ``ct.create_statefbk_iosystem`` requires.
+        name : str, optional
+            System name (default ``<specimen>_controlled``).
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+            States and outputs ``theta, theta_dot, phi_dot, v0, psi, cd0``
+            (and ``lambda``), inputs ``psi_cmd, cd0_cmd, w``.  Its ``params``
+            dict holds the physical parameters (``SamaraParams`` fields); a
+            (partial) ``params`` dict given to ``input_output_response``
+            changes them (an unknown key raises ``SpecimenError``).  For a
+            discrete controller use
+            :func:`~samara_ctrl.controllers.iosys.discrete_plant`.
+        """
+        from samara_ctrl.plant.system import _ParamCache
+        f, pvec = self.f, _ParamCache(self.params)
 
         def upd(t, x, u, params):
-            return np.asarray(f(x, u, p)).ravel()
+            return np.asarray(f(x, u, pvec(params))).ravel()
 
-        return ct.nlsys(upd, lambda t, x, u, params: x, states=list(CL_STATES),
-                        inputs=list(CL_INPUTS), outputs=list(CL_STATES),
-                        name=f"{self.params.name}_controlled")
+        outputs = list(CL_STATES)
+        if lambda_output:
+            from .iosys import _lambda_map
+            lam = _lambda_map(self, pvec)
+            outputs.append("lambda")
+
+            def out(t, x, u, params):
+                return np.concatenate([x, [lam(x, u, params)]])
+        else:
+            def out(t, x, u, params):
+                return np.asarray(x, dtype=float)
+
+        return ct.nlsys(upd, out, states=list(CL_STATES), inputs=list(CL_INPUTS),
+                        outputs=outputs, params=self.params.params_dict(),
+                        name=name or f"{self.params.name}_controlled")
 
     def interconnected(self) -> ct.InterconnectedSystem:
         """Plant, servo and drag device as separate python-control blocks, interconnected."""

@@ -154,6 +154,29 @@ class LQRController(_Targeting):
                      states=[f"int_{_OUT_NAMES[i]}_err" for i in self.outputs],
                      name=self.name)
 
+    def iosystem(self, *, clip: bool = True, name: str | None = None) -> ct.NonlinearIOSystem:
+        """This law as a discrete python-control system for ``ct.interconnect``.
+
+        See :func:`samara_ctrl.controllers.iosys.lqr_iosystem` (inputs the
+        six states and ``theta_ref, v0_ref``; outputs ``psi_cmd, cd0_cmd``;
+        the integrators as states; limits and anti-windup as
+        :meth:`__call__`), to be connected with
+        :func:`~samara_ctrl.controllers.iosys.discrete_plant`.
+
+        Parameters
+        ----------
+        clip : bool, optional
+            Apply the command box and the conditional anti-windup (default).
+        name : str, optional
+            System name (default :attr:`name`).
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+        """
+        from .iosys import lqr_iosystem
+        return lqr_iosystem(self, clip=clip, name=name)
+
     def loop_transfer(self) -> ct.StateSpace:
         """Loop transfer at the plant input, ``L(z) = K (zI - A_aug)^-1 B_aug``."""
         return ct.ss(self.A_aug, self.B_aug, self.K, np.zeros((len(self.inputs),) * 2), self.dt,
