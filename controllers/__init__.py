@@ -7,7 +7,8 @@
   and the reachable-reference table;
 * :mod:`.lqr` - discrete LQR with integral action (pitch, heave, MIMO);
 * :mod:`.iosys` - the ZOH-discretised plant and the LQR as discrete
-  python-control systems for ``ct.interconnect``;
+  python-control systems for ``ct.interconnect``, and any sampled controller
+  (the MPC) through :func:`sampled_iosystem`;
 * :mod:`.ocp` - the MPC problem description (:class:`MPCProblem`), the solver
   settings (:class:`SolverSettings`) and :func:`build_solver`;
 * :mod:`.prediction`, :mod:`.transcription`, :mod:`.mpc_solver` - the
@@ -22,7 +23,7 @@ from .loops import (CHANNELS, DEFAULT_MPC_SCALES, DEFAULT_SCALES, INPUT_NAMES, L
                     OUTPUT_NAMES, ActuatorRangeError, LimitedCommands, box_limits, channels,
                     check_actuator_range, check_loop, rate_limits)
 from .lqr import LQRController, design_lqr, loop_margins
-from .iosys import REF_NAMES, discrete_plant, lqr_iosystem
+from .iosys import REF_NAMES, discrete_plant, lqr_iosystem, sampled_iosystem
 from .mpc import MPCController
 from .mpc_solver import MPCSolver, StepFailure
 from .ocp import DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem, SolverSettings, build_solver
@@ -31,7 +32,7 @@ from .reachability import ReachableTable, ReferenceTargets, UnreachableReference
 __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapServo",
            "controlled_plant", "LQRController", "design_lqr", "loop_margins", "LOOPS",
            # python-control block-diagram systems (sampled-data interconnection)
-           "discrete_plant", "lqr_iosystem", "REF_NAMES",
+           "discrete_plant", "lqr_iosystem", "sampled_iosystem", "REF_NAMES",
            "UnreachableReference", "reference_trim", "steady_map",
            # the loop tables
            "CHANNELS", "INPUT_NAMES", "OUTPUT_NAMES", "DEFAULT_SCALES", "DEFAULT_MPC_SCALES",

@@ -17,7 +17,11 @@ sampled-data loop the same time base:
     ``NonlinearIOSystem``: inputs the measured states and the references
     ``theta_ref, v0_ref``, states its integrators, outputs the commands
     ``psi_cmd, cd0_cmd`` -- with the reference feedforward, the command box
-    and the conditional anti-windup exactly as ``LQRController.__call__``.
+    and the conditional anti-windup exactly as ``LQRController.__call__``;
+:func:`sampled_iosystem`
+    any controller of the closed loop's protocol ``u = ctrl(t, x, ref)``
+    (the MPC, :meth:`MPCController.iosystem`) as a discrete system that
+    calls it once per sample.
 
 Signals are named as everywhere else (states ``theta, theta_dot, phi_dot,
 v0, psi, cd0``; inputs ``psi_cmd, cd0_cmd, w``), so ``ct.interconnect``
@@ -45,7 +49,7 @@ from samara_ctrl.plant.system import _ParamCache
 from .actuators import CL_INPUTS, CL_STATES
 from .loops import INPUT_NAMES, OUTPUT_NAMES, box_limits
 
-__all__ = ["discrete_plant", "lqr_iosystem", "REF_NAMES"]
+__all__ = ["discrete_plant", "lqr_iosystem", "sampled_iosystem", "REF_NAMES"]
 
 #: Names of the reference inputs of a controller system.
 REF_NAMES = ("theta_ref", "v0_ref")
@@ -211,3 +215,125 @@ def lqr_iosystem(ctrl, *, clip: bool = True, name: str | None = None) -> ct.Nonl
                     outputs=[INPUT_NAMES[0], INPUT_NAMES[1]],
                     states=[f"int_{OUTPUT_NAMES[i]}_err" for i in outs],
                     name=name or ctrl.name)
+
+
+#: Attributes of a controller whose own state is saved and restored with it.
+_NESTED = ("_lqr", "targets")
+
+
+def _snapshot(obj) -> dict:
+    """The instance attributes of ``obj``, containers copied (one level deep), and
+    the same for the sub-objects named in :data:`_NESTED`."""
+    snap = {}
+    for key, val in vars(obj).items():
+        if isinstance(val, (list, dict, set, np.ndarray)):
+            val = val.copy()
+        snap[key] = val
+    for key in _NESTED:
+        sub = getattr(obj, key, None)
+        if sub is not None and hasattr(sub, "__dict__"):
+            snap[("nested", key)] = _snapshot(sub)
+    return snap
+
+
+def _restore(obj, snap: dict) -> None:
+    for key, val in snap.items():
+        if isinstance(key, tuple):
+            _restore(getattr(obj, key[1]), val)
+        else:
+            obj.__dict__[key] = val.copy() if isinstance(val, (list, dict, set, np.ndarray)) else val
+
+
+def sampled_iosystem(ctrl, dt: float | None = None, *,
+                     name: str | None = None) -> ct.NonlinearIOSystem:
+    """Any sampled-data controller ``u = ctrl(t, x, ref)`` as a discrete python-control system.
+
+    The controllers of :func:`samara_ctrl.closed_loop.simulate_closed_loop`
+    (:class:`~samara_ctrl.controllers.MPCController`, an LQR, a user's
+    callable) keep their memory (warm start, integrators, wind estimate,
+    last command, counters) in Python attributes, not in a state vector.
+    This wrapper calls ``ctrl`` exactly once per sample with the settled
+    inputs, so the controller sees the same sequence of calls as in the
+    project's loop.
+
+    Parameters
+    ----------
+    ctrl : callable
+        ``ctrl(t, x, ref) -> (psi_cmd, cd0_cmd)``, optionally with
+        ``reset()``, ``dt`` and ``name``.
+    dt : float, optional
+        Sample time (s); default ``ctrl.dt``.
+    name : str, optional
+        System name (default ``ctrl.name``).
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete.  Inputs the six states and ``theta_ref, v0_ref``; outputs
+        ``psi_cmd, cd0_cmd``; one state ``sample``, the number of samples
+        taken.  A run starting from ``sample = 0`` resets the controller.
+
+    Raises
+    ------
+    InputError
+        If ``dt`` is neither given nor an attribute of ``ctrl``.
+
+    Notes
+    -----
+    python-control evaluates a block's output several times per sample
+    while it settles the interconnection, the first time with the internal
+    signals still zero, and once more in the state update.  The wrapper
+    therefore computes each sample's command from the controller's state
+    saved at the start of the sample (restoring its attributes, see
+    :data:`_NESTED`), caches it by the inputs, and commits the controller's
+    new state only in the update, where the inputs are the settled ones.
+    The preliminary evaluation with all six states exactly zero (no
+    physical state: ``phi_dot = 0``, ``cd0 = 0`` below every drag box) is
+    answered with the last command without calling the controller.
+
+    Examples
+    --------
+    >>> from samara_ctrl.controllers import controlled_plant, design_lqr, sampled_iosystem
+    >>> sys = sampled_iosystem(design_lqr(controlled_plant("norberg"), "pitch"))
+    >>> sys.state_labels, sys.output_labels
+    (['sample'], ['psi_cmd', 'cd0_cmd'])
+    """
+    dt = getattr(ctrl, "dt", None) if dt is None else dt
+    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        raise InputError(f"sampled_iosystem: give the sample time dt (s) of "
+                         f"{getattr(ctrl, 'name', ctrl)!r}, got {dt!r}")
+    nx = len(CL_STATES)
+    mem = {"k": None, "base": None, "cache": {}, "u": np.zeros(2)}
+
+    def evaluate(t, s, inp):
+        k = int(round(float(s[0])))
+        if k != mem["k"]:
+            if k == 0 or mem["k"] is None:               # a new run
+                if hasattr(ctrl, "reset"):
+                    ctrl.reset()
+                mem["u"] = np.zeros(2)
+            mem["k"], mem["base"], mem["cache"] = k, _snapshot(ctrl), {}
+        x, ref = np.asarray(inp[:nx], dtype=float), np.asarray(inp[nx:nx + 2], dtype=float)
+        if not np.any(x):
+            return mem["u"], None
+        key = (float(t), np.asarray(inp, dtype=float).tobytes())
+        if key not in mem["cache"]:
+            _restore(ctrl, mem["base"])
+            u = np.asarray(ctrl(float(t), x.copy(), ref), dtype=float).ravel()
+            mem["cache"][key] = (u, _snapshot(ctrl))
+        return mem["cache"][key]
+
+    def update(t, s, inp, params):
+        u, after = evaluate(t, s, inp)
+        if after is not None:
+            _restore(ctrl, after)
+            mem["u"] = u
+        mem["k"], mem["base"], mem["cache"] = int(round(float(s[0]))) + 1, _snapshot(ctrl), {}
+        return np.asarray(s, dtype=float) + 1.0
+
+    def output(t, s, inp, params):
+        return evaluate(t, s, inp)[0]
+
+    return ct.nlsys(update, output, dt=float(dt), inputs=list(CL_STATES) + list(REF_NAMES),
+                    outputs=[INPUT_NAMES[0], INPUT_NAMES[1]], states=["sample"],
+                    name=name or getattr(ctrl, "name", type(ctrl).__name__))

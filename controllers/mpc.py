@@ -440,6 +440,26 @@ class MPCController(_Targeting):
             return u
         return self.u_last.copy()
 
+    def iosystem(self, *, name: str | None = None):
+        """This controller as a discrete python-control system for ``ct.interconnect``.
+
+        :func:`~samara_ctrl.controllers.iosys.sampled_iosystem`: inputs the
+        six states and ``theta_ref, v0_ref``, outputs ``psi_cmd, cd0_cmd``,
+        one call of this controller per sample; connect it with
+        :func:`~samara_ctrl.controllers.iosys.discrete_plant`.
+
+        Parameters
+        ----------
+        name : str, optional
+            System name (default :attr:`name`).
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+        """
+        from .iosys import sampled_iosystem
+        return sampled_iosystem(self, name=name)
+
     # ------------------------------------------------------------------
     # reporting
     # ------------------------------------------------------------------

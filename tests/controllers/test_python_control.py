@@ -10,7 +10,7 @@ import pytest
 
 from samara_ctrl.closed_loop import run_scenario, scenario_reference, simulate_closed_loop
 from samara_ctrl.controllers import (CL_INPUTS, CL_STATES, REF_NAMES, controlled_plant,
-                                     design_lqr, discrete_plant, lqr_iosystem)
+                                     design_lqr, discrete_plant, lqr_iosystem, sampled_iosystem)
 from samara_ctrl.errors import InputError, SamaraError
 from samara_ctrl.plant import trim
 
@@ -242,3 +242,59 @@ def test_create_statefbk_iosystem_discrete_matches_project_loop(cp, tr, heave):
     resp = ct.input_output_response(clsys, T, U, np.concatenate([x0, [0.0]]))
     gap = np.max(np.abs(resp.states[:6] - res.response.states[:, ::4]))
     assert gap <= 1e-7, gap          # measured 3.8e-9: round-off of K_z dt, CVODES's steps
+
+
+# ------------------------------------------------------------ any sampled controller, the MPC
+def _scenario_inputs(cp, tr, res, loop="heave"):
+    ref, target = scenario_reference("heave-step", cp, tr, loop)
+    T = np.arange(res.t_samples.size + 1) * DT
+    return T, np.vstack([np.array([ref(t) for t in T]).T, np.zeros(T.size)]), target
+
+
+def test_sampled_iosystem_calls_the_controller_once_per_sample(cp, tr, heave):
+    calls = []
+
+    def ctrl(t, x, ref):
+        calls.append((t, x.copy()))
+        return heave(t, x, ref)
+
+    ctrl.dt, ctrl.reset, ctrl.name = DT, heave.reset, "counted"
+    loop = ct.interconnect([discrete_plant(cp, DT), sampled_iosystem(ctrl)],
+                           inputs=list(REF_NAMES) + ["w"], outputs=list(CL_STATES))
+    xe, _ = cp.equilibrium(tr)
+    T = np.arange(11) * DT
+    U = np.vstack([np.full(T.size, tr.theta), np.full(T.size, 0.95 * tr.v0), np.zeros(T.size)])
+    heave.target((tr.theta, 0.95 * tr.v0))
+    resp = ct.input_output_response(loop, T, U, np.concatenate([xe, [0.0]]))
+    # once per sample (python-control also updates once after the last time)
+    assert [c[0] for c in calls] == pytest.approx(list(T))
+    np.testing.assert_array_equal(calls[0][1], xe)
+    assert resp.states[-1, -1] == T.size - 1
+    # the same diagram again: the controller is reset (integrator from zero), same answer
+    again = ct.input_output_response(loop, T, U, np.concatenate([xe, [0.0]]))
+    np.testing.assert_array_equal(again.states, resp.states)
+    with pytest.raises(InputError, match="give the sample time dt"):
+        sampled_iosystem(lambda t, x, ref: (0.0, 0.1))
+
+
+def test_mpc_interconnect_reproduces_closed_loop_heave_step(cp, tr):
+    """The MPC (RTI with HPIPM, its warm start, wind estimate and integrator held in
+    Python) wrapped by ``MPCController.iosystem()`` in ``ct.interconnect``, against
+    ``run_scenario("norberg", "heave-step", "mpc")``: the states at the sample times
+    agree to 1e-6 (measured: bit-identical, the same solver calls in the same order)."""
+    from samara_ctrl.controllers import MPCController
+
+    res = run_scenario("norberg", "heave-step", "mpc", dt=DT)["result"]
+    mpc = MPCController(cp, "heave", dt=DT, trim=tr)
+    assert mpc.name == res.controller
+    T, U, target = _scenario_inputs(cp, tr, res)
+    mpc.target(target)                       # as run_scenario: the step's target solved first
+    loop = ct.interconnect([discrete_plant(cp, DT), mpc.iosystem()],
+                           inputs=list(REF_NAMES) + ["w"],
+                           outputs=list(CL_STATES) + ["psi_cmd", "cd0_cmd"])
+    xe, _ = cp.equilibrium(tr)
+    resp = ct.input_output_response(loop, T, U, np.concatenate([xe, [0.0]]))
+    gap = np.max(np.abs(resp.states[:6] - res.response.states[:, ::4]))
+    assert gap <= 1e-6, gap
+    np.testing.assert_allclose(resp.outputs[6:, :-1], res.u_samples, rtol=0, atol=1e-9)
+    assert mpc.fallbacks == 0 and mpc.k == T.size          # one extra call after the end
