@@ -168,9 +168,15 @@ class SamaraParams(JSONResult):
             why = e.check(getattr(self, e.symbol)) if e.kind == "parameter" else None
             if why:
                 raise SpecimenError(f"{where}: {why}")
-        # derived quantities of the model must be finite and positive too
-        for label, value in (("inertia f m R^2 / 3", self.inertia), ("weight m g", self.mass * self.g),
-                             ("blade area R w", self.radius * self.chord)):
+        # derived quantities of the model must be finite and positive too (a float power
+        # raises OverflowError where a product gives inf)
+        for label, fn in (("inertia f m R^2 / 3", lambda: self.inertia),
+                          ("weight m g", lambda: self.mass * self.g),
+                          ("blade area R w", lambda: self.radius * self.chord)):
+            try:
+                value = fn()
+            except OverflowError:
+                value = math.inf
             if not (math.isfinite(value) and value > 0):
                 raise SpecimenError(
                     f"{where}: the {label} is {value!r}, not a positive finite number "

@@ -353,3 +353,10 @@ def test_cli_short_t_end_runs_and_never_names_n_points(capsys):
 def test_api_bad_n_points_still_names_n_points():
     with pytest.raises(ValueError, match=r"^simulate 'n_points' must be an integer >= 2, got 1$"):
         simulate(NORBERG, t_end=0.0005, n_points=1)
+
+
+def test_radius_whose_square_overflows_is_a_specimen_error():
+    """Found by hypothesis: R = 1.34e154 made R**2 raise OverflowError (not SpecimenError)."""
+    from samara_ctrl.plant import SamaraParams
+    with pytest.raises(SpecimenError, match="inertia f m R\\^2 / 3 is inf"):
+        SamaraParams("x", mass=1e-4, radius=1.3407807929942597e+154, chord=0.01, f=0.2, cd0=0.1)
