@@ -240,13 +240,27 @@ class ControlledPlant:
                         outputs=outputs, params=self.params.params_dict(),
                         name=name or f"{self.params.name}_controlled")
 
-    def interconnected(self) -> ct.InterconnectedSystem:
-        """Plant, servo and drag device as separate python-control blocks, interconnected."""
+    def interconnected(self, *, lambda_output: bool = True) -> ct.InterconnectedSystem:
+        """Plant, servo and drag device as separate python-control blocks, interconnected.
+
+        Parameters
+        ----------
+        lambda_output : bool, optional
+            Keep the samara's output ``lambda`` after the six states (default);
+            ``False`` for ``ct.create_statefbk_iosystem``, which needs the
+            outputs to be exactly the states.
+
+        Returns
+        -------
+        control.InterconnectedSystem
+        """
         from samara_ctrl.plant import samara_system
         plant = samara_system(self.params, n_nodes=self.n_nodes)
         return ct.interconnect(
             [plant, self.servo.nlsys(), self.drag.nlsys()],
-            inputs=["psi_cmd", "cd0_cmd", "w"], outputs=list(CL_STATES) + ["lambda"],
+            inputs=["psi_cmd", "cd0_cmd", "w"],
+            outputs=list(CL_STATES) + (["lambda"] if lambda_output else []),
+            ignore_outputs=None if lambda_output else ["lambda"],
             name=f"{self.params.name}_controlled_blocks")
 
 

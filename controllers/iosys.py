@@ -68,7 +68,7 @@ def _lambda_map(cplant, pvec):
 
 
 def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float = 1e-8,
-                   atol: float = 1e-10, lambda_output: bool = False,
+                   atol: float = 1e-10, lambda_output: bool = False, wind: str = "hold",
                    name: str | None = None) -> ct.NonlinearIOSystem:
     """The controlled plant with a zero-order hold: a discrete python-control system.
 
@@ -88,6 +88,12 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
         Add the model's output ``lambda`` (Eq. 14) after the states.  Leave
         it off for ``ct.create_statefbk_iosystem``, which needs the outputs
         to be exactly the states.
+    wind : {"hold", "ramp"}, optional
+        ``"hold"`` (default): the wind input ``w`` is held over the interval,
+        like the commands.  ``"ramp"``: a fourth input ``w_next``, the wind
+        at the end of the interval, and ``w`` goes linearly from ``w`` to
+        ``w_next`` across it -- what the project's loop does with a gust
+        (feed ``w = gust(t_k)``, ``w_next = gust(t_k + dt)``).
     name : str, optional
         System name (default ``<specimen>_zoh``).
 
@@ -95,7 +101,7 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
     -------
     control.NonlinearIOSystem
         Discrete (``dt``), states ``theta, theta_dot, phi_dot, v0, psi,
-        cd0``, inputs ``psi_cmd, cd0_cmd, w``, outputs the states (and
+        cd0``, inputs ``psi_cmd, cd0_cmd, w`` (and ``w_next``), outputs the states (and
         ``lambda``).  ``x[k+1]`` integrates the one model over
         ``[t_k, t_k + dt]`` with the inputs at ``t_k`` held; its ``params``
         dict holds the physical parameters, and a (partial) ``params`` dict
@@ -104,13 +110,15 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
     Raises
     ------
     InputError
-        If ``dt`` is not a positive number.
+        If ``dt`` is not a positive number or ``wind`` is unknown.
 
     Notes
     -----
-    The wind is held over the interval too.  The project's loop ramps ``w``
-    linearly from ``w(t_k)`` to ``w(t_k + dt)``; the two agree for a wind
-    that is constant over each interval (still air, steps at sample times).
+    With ``wind="hold"`` the wind is held over the interval too.  The
+    project's loop ramps ``w`` linearly from ``w(t_k)`` to ``w(t_k + dt)``;
+    the two agree for a wind that is constant over each interval (still
+    air, steps at sample times); use ``wind="ramp"`` to reproduce it for
+    any gust.
 
     Examples
     --------
@@ -121,11 +129,14 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
     """
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise InputError(f"discrete_plant: dt must be a positive number of seconds, got {dt!r}")
+    if wind not in ("hold", "ramp"):
+        raise InputError(f"discrete_plant: wind must be 'hold' or 'ramp', got {wind!r}")
     F = zoh_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
     pvec = _ParamCache(cplant.params)
+    w_end = 3 if wind == "ramp" else 2
 
     def update(t, x, u, params):
-        q = np.concatenate([u[:2], [u[2], u[2]], pvec(params)])
+        q = np.concatenate([u[:2], [u[2], u[w_end]], pvec(params)])
         return np.asarray(F(x0=x, p=q)["xf"])[:, -1]
 
     outputs = list(CL_STATES)
@@ -139,8 +150,9 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
         def output(t, x, u, params):
             return np.asarray(x, dtype=float)
 
+    inputs = list(CL_INPUTS) + (["w_next"] if wind == "ramp" else [])
     return ct.nlsys(update, output, dt=float(dt), states=list(CL_STATES),
-                    inputs=list(CL_INPUTS), outputs=outputs, params=cplant.params.params_dict(),
+                    inputs=inputs, outputs=outputs, params=cplant.params.params_dict(),
                     name=name or f"{cplant.params.name}_zoh")
 
 

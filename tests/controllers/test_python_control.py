@@ -205,6 +205,13 @@ def test_create_statefbk_iosystem_continuous_plant(cp, tr, heave):
             ct.create_statefbk_iosystem(cp.nlsys(lambda_output=True), Kx,
                                         control_indices=["cd0_cmd"])
     assert ctrl.output_labels == ["cd0_cmd"] and ctrl.ninputs == 6 + 1 + 6
+    # the block version (samara + servo + drag) the same way, with lambda left out
+    blocks = cp.interconnected(lambda_output=False)
+    assert blocks.output_labels == list(CL_STATES)
+    assert cp.interconnected().output_labels[-1] == "lambda"          # default unchanged
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "cannot verify system output is system state")
+        ct.create_statefbk_iosystem(blocks, Kx, control_indices=["cd0_cmd"])
     # at the trim (xd = x_e, ud = cd0_e, psi_cmd = psi_e, still air) the loop rests
     xe, ue = cp.equilibrium(tr)
     value = dict(zip([f"xd[{i}]" for i in range(6)], xe), **{"ud[0]": ue[1], "psi_cmd": ue[0],
@@ -298,3 +305,31 @@ def test_mpc_interconnect_reproduces_closed_loop_heave_step(cp, tr):
     assert gap <= 1e-6, gap
     np.testing.assert_allclose(resp.outputs[6:, :-1], res.u_samples, rtol=0, atol=1e-9)
     assert mpc.fallbacks == 0 and mpc.k == T.size          # one extra call after the end
+
+
+def test_interconnect_reproduces_closed_loop_gust_with_wind_ramp(cp, tr):
+    """The gust scenario (MIMO LQR, 1-cos gust): with ``wind="ramp"`` and ``w_next =
+    gust(t + dt)`` the diagram is the project's loop (states within 1e-6; measured
+    bit-identical); with the wind held over each interval it is not (measured gap
+    printed in the assertion)."""
+    from samara_ctrl.closed_loop import gust_one_minus_cos
+
+    out = run_scenario("norberg", "gust", "lqr", dt=DT)
+    res = out["result"]
+    mimo = design_lqr(cp, "mimo", dt=DT, trim=tr)
+    gust = gust_one_minus_cos(0.5, 0.4, 0.5)
+    T = np.arange(res.t_samples.size + 1) * DT
+    refs = np.vstack([np.full(T.size, tr.theta), np.full(T.size, tr.v0)])
+    xe, _ = cp.equilibrium(tr)
+    X0 = np.concatenate([xe, [0.0, 0.0]])
+    ramp = ct.interconnect([discrete_plant(cp, DT, wind="ramp"), mimo.iosystem()],
+                           inputs=list(REF_NAMES) + ["w", "w_next"], outputs=list(CL_STATES))
+    r = ct.input_output_response(ramp, T, np.vstack([refs, gust(T), gust(T + DT)]), X0)
+    gap = np.max(np.abs(r.states[:6] - res.response.states[:, ::4]))
+    assert gap <= 1e-6, gap
+    held = ct.interconnect([discrete_plant(cp, DT), mimo.iosystem()],
+                           inputs=list(REF_NAMES) + ["w"], outputs=list(CL_STATES))
+    h = ct.input_output_response(held, T, np.vstack([refs, gust(T)]), X0)
+    assert np.max(np.abs(h.states[3] - res.response.states[3, ::4])) > 1e-4
+    with pytest.raises(InputError, match="wind must be 'hold' or 'ramp'"):
+        discrete_plant(cp, DT, wind="linear")
