@@ -186,7 +186,11 @@ def lqr_iosystem(ctrl, *, clip: bool = True, name: str | None = None) -> ct.Nonl
     Notes
     -----
     The system holds no state of its own: ``ctrl.z`` is not touched, so
-    the same design can serve several simulations.  It has no parameters
+    the same design can serve several simulations.  python-control first
+    evaluates the outputs of an interconnection with its internal signals
+    zero; with all six state inputs exactly zero (no physical state) the
+    law answers the trim command without solving a target, so that a
+    reference produced by another block (still zero then) is not solved.  It has no parameters
     (``params`` of a simulation belong to the other blocks and are ignored).
     A reference the actuators cannot hold raises
     :class:`~samara_ctrl.controllers.UnreachableReference` from the
@@ -206,8 +210,12 @@ def lqr_iosystem(ctrl, *, clip: bool = True, name: str | None = None) -> ct.Nonl
     outs, ins = list(ctrl.outputs), list(ctrl.inputs)
     lo, hi = box_limits(ctrl.cplant)
 
+    _, u_trim = ctrl.cplant.equilibrium(ctrl.trim)
+
     def law(z, inp):
         x, ref = np.asarray(inp[:nx], dtype=float), inp[nx:nx + 2]
+        if not np.any(x):            # python-control's first pass: internal signals still 0
+            return u_trim[:2].copy(), np.zeros(len(outs)), True
         x_ref, u_ref = ctrl.target(ref)
         u = u_ref[:2].copy()
         u[ins] += -K @ np.concatenate([x - x_ref, z])

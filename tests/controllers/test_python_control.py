@@ -333,3 +333,43 @@ def test_interconnect_reproduces_closed_loop_gust_with_wind_ramp(cp, tr):
     assert np.max(np.abs(h.states[3] - res.response.states[3, ::4])) > 1e-4
     with pytest.raises(InputError, match="wind must be 'hold' or 'ramp'"):
         discrete_plant(cp, DT, wind="linear")
+
+
+def test_reference_from_a_block(cp, tr, heave):
+    """References produced by another discrete block (zero in python-control's first
+    pass over the diagram) are not solved as targets; the loop is the scenario's."""
+    ref, target = scenario_reference("heave-step", cp, tr, "heave")
+    gen = ct.nlsys(None, lambda t, x, u, params: np.asarray(ref(t), dtype=float), inputs=0,
+                   outputs=list(REF_NAMES), dt=DT, name="reference")
+    loop = ct.interconnect([gen, discrete_plant(cp, DT), heave.iosystem()], inputs=["w"],
+                           outputs=list(CL_STATES))
+    T = np.arange(101) * DT
+    xe, _ = cp.equilibrium(tr)
+    r = ct.input_output_response(loop, T, np.zeros((1, T.size)), np.concatenate([xe, [0.0]]))
+    direct = ct.input_output_response(_block_loop(cp, heave), T,
+                                      np.vstack([np.array([ref(t) for t in T]).T,
+                                                 np.zeros(T.size)]),
+                                      np.concatenate([xe, [0.0]]))
+    np.testing.assert_array_equal(r.states, direct.states)
+
+
+def test_block_diagram_matches_the_cli_csv(cp, tr, heave, tmp_path):
+    """Against ``samara-ctrl closed-loop norberg --scenario heave-step --controller lqr
+    --csv``, run as a user would (a subprocess, outside the checkout): the states at the
+    sample times agree to the CSV's 10 significant digits."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "samara_ctrl", "closed-loop", "norberg",
+                           "--scenario", "heave-step", "--controller", "lqr", "--csv", "hs.csv"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    data = np.genfromtxt(tmp_path / "hs.csv", delimiter=",", names=True)
+    x_cli = np.vstack([data[s] for s in CL_STATES])[:, ::4]
+    ref, _ = scenario_reference("heave-step", cp, tr, "heave")
+    T = np.arange(x_cli.shape[1]) * DT
+    np.testing.assert_allclose(data["t"][::4], T, rtol=0, atol=1e-9)
+    U = np.vstack([np.array([ref(t) for t in T]).T, np.zeros(T.size)])
+    xe, _ = cp.equilibrium(tr)
+    resp = ct.input_output_response(_block_loop(cp, heave), T, U, np.concatenate([xe, [0.0]]))
+    np.testing.assert_allclose(resp.states[:6], x_cli, rtol=1e-9, atol=1e-12)
