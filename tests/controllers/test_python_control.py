@@ -307,21 +307,25 @@ def test_mpc_interconnect_reproduces_closed_loop_heave_step(cp, tr):
     assert mpc.fallbacks == 0 and mpc.k == T.size          # one extra call after the end
 
 
-def test_interconnect_reproduces_closed_loop_gust_with_wind_ramp(cp, tr):
-    """The gust scenario (MIMO LQR, 1-cos gust): with ``wind="ramp"`` and ``w_next =
+@pytest.mark.parametrize("kind", ["lqr", "mpc"])
+def test_interconnect_reproduces_closed_loop_gust_with_wind_ramp(cp, tr, kind):
+    """The gust scenario (MIMO loop, 1-cos gust): with ``wind="ramp"`` and ``w_next =
     gust(t + dt)`` the diagram is the project's loop (states within 1e-6; measured
-    bit-identical); with the wind held over each interval it is not (measured gap
-    printed in the assertion)."""
+    bit-identical for the LQR and the MPC); with the wind held over each interval it is
+    not (measured: v0 off by 0.030 m/s with the LQR, 0.032 m/s with the MPC)."""
     from samara_ctrl.closed_loop import gust_one_minus_cos
+    from samara_ctrl.controllers import MPCController
 
-    out = run_scenario("norberg", "gust", "lqr", dt=DT)
+    out = run_scenario("norberg", "gust", kind, dt=DT)
     res = out["result"]
-    mimo = design_lqr(cp, "mimo", dt=DT, trim=tr)
+    mimo = (design_lqr(cp, "mimo", dt=DT, trim=tr) if kind == "lqr"
+            else MPCController(cp, "mimo", dt=DT, trim=tr))
+    assert mimo.name == res.controller
     gust = gust_one_minus_cos(0.5, 0.4, 0.5)
     T = np.arange(res.t_samples.size + 1) * DT
     refs = np.vstack([np.full(T.size, tr.theta), np.full(T.size, tr.v0)])
     xe, _ = cp.equilibrium(tr)
-    X0 = np.concatenate([xe, [0.0, 0.0]])
+    X0 = np.concatenate([xe, np.zeros(len(mimo.iosystem().state_labels))])
     ramp = ct.interconnect([discrete_plant(cp, DT, wind="ramp"), mimo.iosystem()],
                            inputs=list(REF_NAMES) + ["w", "w_next"], outputs=list(CL_STATES))
     r = ct.input_output_response(ramp, T, np.vstack([refs, gust(T), gust(T + DT)]), X0)
