@@ -214,12 +214,13 @@ class ControlledPlant:
             (and ``lambda``), inputs ``psi_cmd, cd0_cmd, w``.  Its ``params``
             dict holds the physical parameters (``SamaraParams`` fields); a
             (partial) ``params`` dict given to ``input_output_response``
-            changes them (an unknown key raises ``SpecimenError``).  For a
+            changes them (an unknown key raises ``SpecimenError``; ``cd0``,
+            the drag actuator's state here, ``InputError``).  For a
             discrete controller use
             :func:`~samara_ctrl.controllers.iosys.discrete_plant`.
         """
-        from samara_ctrl.plant.system import _ParamCache
-        f, pvec = self.f, _ParamCache(self.params)
+        from .iosys import _ControlledParams
+        f, pvec = self.f, _ControlledParams(self.params)
 
         def upd(t, x, u, params):
             return np.asarray(f(x, u, pvec(params))).ravel()

@@ -55,6 +55,18 @@ __all__ = ["discrete_plant", "lqr_iosystem", "sampled_iosystem", "REF_NAMES"]
 REF_NAMES = ("theta_ref", "v0_ref")
 
 
+class _ControlledParams(_ParamCache):
+    """The plant's ``params`` cache, refusing ``cd0``: in the controlled plant it is the
+    drag actuator's state, set through ``cd0_cmd``, not a parameter."""
+
+    def __call__(self, params) -> np.ndarray:
+        if params and "cd0" in params:
+            raise InputError("params: 'cd0' is not a parameter of the controlled plant but the "
+                             "drag actuator's state; set the command 'cd0_cmd' (an input) or "
+                             "the initial state instead")
+        return super().__call__(params)
+
+
 def _lambda_map(cplant, pvec):
     """``lam(x6, u3, params)``: the model's output ``lambda`` at the plant state."""
     from samara_ctrl.plant import get_model
@@ -105,7 +117,8 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
         ``lambda``).  ``x[k+1]`` integrates the one model over
         ``[t_k, t_k + dt]`` with the inputs at ``t_k`` held; its ``params``
         dict holds the physical parameters, and a (partial) ``params`` dict
-        given to ``input_output_response`` changes them.
+        given to ``input_output_response`` changes them (``cd0``, a state
+        here, is refused).
 
     Raises
     ------
@@ -132,7 +145,7 @@ def discrete_plant(cplant, dt: float = 0.02, *, substeps: int = 4, rtol: float =
     if wind not in ("hold", "ramp"):
         raise InputError(f"discrete_plant: wind must be 'hold' or 'ramp', got {wind!r}")
     F = zoh_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
-    pvec = _ParamCache(cplant.params)
+    pvec = _ControlledParams(cplant.params)
     w_end = 3 if wind == "ramp" else 2
 
     def update(t, x, u, params):

@@ -172,6 +172,9 @@ def test_nlsys_honours_params(cp, tr):
     assert np.max(np.abs(r1.states[3] - r0.states[3])) > 1e-3
     with pytest.raises(SamaraError, match="unknown parameter.*'maas'"):
         ct.input_output_response(sys, t, U, xe, params={"maas": 1.0})
+    for system in (sys, discrete_plant(cp, DT)):           # cd0 is a state here, not a param
+        with pytest.raises(InputError, match="'cd0' is not a parameter of the controlled plant"):
+            system.updfcn(0.0, xe, ue, {"cd0": 0.5})
 
 
 def test_discrete_plant_honours_params(cp, tr):
