@@ -56,11 +56,14 @@ from samara_ctrl.results import JSONResult
 from samara_ctrl.errors import InputError, InputTypeError, SolverError
 
 __all__ = ["TrimError", "TrimResult", "BatchTrim", "trim", "trim_batch", "solve_lambda",
-           "scaled_residual", "LAMBDA_RANGE"]
+           "scaled_residual", "LAMBDA_RANGE", "LAMBDA_RANGE_WIDE"]
 
-#: The tip-speed-ratio interval searched for the Eq. 20 root.
+#: The tip-speed-ratio interval searched for the Eq. 20 root ...
 LAMBDA_RANGE = (1e-3, 10.0)
-_N_SCAN = 12
+#: ... and, for a column without a root there, the wider one scanned before giving up
+#: (an equilibrium exists beyond 10 at very large C_D0 or psi near -90 deg).
+LAMBDA_RANGE_WIDE = (1e-6, 1e4)
+_N_SCAN, _N_SCAN_WIDE = 12, 61
 #: Scaled residual accepted as an equilibrium (see :func:`scaled_residual`).
 RESIDUAL_TOL = 1e-9
 _IR = PARAM_NAMES.index("radius")
@@ -304,8 +307,9 @@ def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None, return_g: bo
 
     The stable root (where the yaw moment changes from decelerating to
     accelerating as lambda grows) is bracketed on a log grid of
-    :data:`LAMBDA_RANGE` and refined by safeguarded Newton with the exact
-    AD derivative.  Independent of a constant chord.
+    :data:`LAMBDA_RANGE` (then, for a column without a root there, of
+    :data:`LAMBDA_RANGE_WIDE`) and refined by safeguarded Newton with the
+    exact AD derivative.  Independent of a constant chord.
 
     Parameters
     ----------
@@ -328,12 +332,25 @@ def solve_lambda(p, u, *, n_nodes: int = DEFAULT_NODES, names=None, return_g: bo
                          np.tile(p, _N_SCAN))).reshape(_N_SCAN, n)
     up = (ys[:-1] < 0) & (ys[1:] >= 0)
     has_root = up.any(axis=0)
-    if not has_root.all():
-        bad = int(np.flatnonzero(~has_root)[0])
-        raise TrimError(_no_root_message(bad, names, u[:, bad], ys[:, bad], n - int(has_root.sum())))
     k = np.argmax(up, axis=0)
     lo = grid[k].copy()
     hi = grid[k + 1].copy()
+    if not has_root.all():                 # widen the scan for those columns only
+        miss = np.flatnonzero(~has_root)
+        m = miss.size
+        wide = np.geomspace(*LAMBDA_RANGE_WIDE, _N_SCAN_WIDE)
+        scan_w = _ref_mapped(n_nodes, "yaw", m * _N_SCAN_WIDE)
+        yw = np.asarray(scan_w(np.repeat(wide, m)[None, :], np.tile(u[:, miss], _N_SCAN_WIDE),
+                               np.tile(p[:, miss], _N_SCAN_WIDE))).reshape(_N_SCAN_WIDE, m)
+        upw = (yw[:-1] < 0) & (yw[1:] >= 0)
+        found = upw.any(axis=0)
+        if not found.all():
+            bad = int(miss[np.flatnonzero(~found)[0]])
+            j = int(np.flatnonzero(miss == bad)[0])
+            raise TrimError(_no_root_message(bad, names, u[:, bad], yw[:, j],
+                                             int((~found).sum())))
+        kw = np.argmax(upw, axis=0)
+        lo[miss], hi[miss] = wide[kw], wide[kw + 1]
     # 2. safeguarded Newton (bisection fallback) inside the bracket, on log(lambda)
     lam = np.sqrt(lo * hi)
     for _ in range(60):
@@ -361,7 +378,7 @@ def _name(i, names):
 
 def _no_root_message(i, names, u_col, ys, n_bad):
     psi, cd0, _ = u_col
-    lo, hi = LAMBDA_RANGE
+    lo, hi = LAMBDA_RANGE_WIDE
     span = f"lambda in [{lo:g}, {hi:g}]"
     if abs(psi) < 1e-12 and cd0 <= 0:
         # proven: no root at any lambda, not only in the scanned range
@@ -380,7 +397,8 @@ def _no_root_message(i, names, u_col, ys, n_bad):
                    f"ratio {span} (drag too large for this feathering angle)")
         else:
             why = f"the yaw moment of Eq. 20 has no stable (- to +) sign change for {span}"
-    tried = f"; tried a {_N_SCAN}-point log scan of {span}"
+    tried = (f"; tried a {_N_SCAN}-point log scan of lambda in [{LAMBDA_RANGE[0]:g}, "
+             f"{LAMBDA_RANGE[1]:g}], then a {_N_SCAN_WIDE}-point scan of {span}")
     more = f" ({n_bad - 1} more specimen(s) failed)" if n_bad > 1 else ""
     return head + why + tried + more
 

@@ -148,8 +148,9 @@ class Criterion(JSONResult):
     note: str = ""
 
     @classmethod
-    def of(cls, name, equation, statement, margin, scale, role="stability test", psi=0.0):
-        """The criterion ``margin > 0`` with relative margin ``margin / |scale|``.
+    def of(cls, name, equation, statement, margin, scale, role="stability test", psi=0.0,
+           inclusive=False):
+        """The criterion ``margin > 0`` (``>= 0`` if inclusive) with relative margin ``margin / |scale|``.
 
         Parameters
         ----------
@@ -165,6 +166,8 @@ class Criterion(JSONResult):
             Feathering angle (rad) of the equilibrium; a ``"psi = 0
             argument"`` at ``psi != 0`` gets ``applies=False`` and the note
             :data:`PSI0_NOTE`.
+        inclusive : bool, optional
+            The paper's inequality is ``<=`` (Eq. 44): a zero margin holds.
 
         Returns
         -------
@@ -172,8 +175,10 @@ class Criterion(JSONResult):
         """
         scale = abs(scale) if scale else 1.0
         applies = role != PSI0_ROLE or psi == 0.0
-        return cls(name, equation, statement, bool(margin > 0), float(margin),
+        holds = margin >= 0 if inclusive else margin > 0
+        return cls(name, equation, statement, bool(holds), float(margin),
                    float(margin / scale), role, applies, "" if applies else PSI0_NOTE)
+
 
 def _stations(params, n_nodes: int) -> np.ndarray:
     """Gauss-Legendre blade stations ``chi = r / R`` on ``[r0, rf]``."""
@@ -268,7 +273,7 @@ def evaluate_criteria(A: np.ndarray, blocks: dict, eig_A: list, routh, bounds: d
         b26 - cd0, b26, role="existence condition")
     crit["eq44_cd0"] = Criterion.of("eq44_cd0", "Eq. 44",
                                     f"C_D0 <= {b44:.4g} (A34 < 0 at every station)",
-                                    b44 - cd0, b44, **arg)
+                                    b44 - cd0, b44, inclusive=True, **arg)
     max_re = max(e.value.real for e in eig_A)
     crit["eig_A"] = Criterion.of("eig_A", "Eq. 29", "all eigenvalues of A_e in the left "
                                  "half plane", -max_re, max(e.omega_n for e in eig_A))

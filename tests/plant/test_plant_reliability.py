@@ -114,11 +114,11 @@ def test_newton_agrees_with_paper_property(base, m, r, c, f, cd0, r0, rf, psi_de
 
 def test_newton_error_names_the_asked_psi_when_there_is_no_start():
     with pytest.raises(TrimError) as ei:
-        trim(NORBERG, psi=math.radians(10), cd0=200.0, method="newton")
+        trim(NORBERG, psi=math.radians(10), cd0=1e6, method="newton")
     msg = str(ei.value)
     assert msg.startswith("no steady autorotation found for specimen 'norberg' at psi=10 deg, "
-                          "cd0=200"), msg
-    assert "starts from the psi = 0 trim at cd0=200, and there is none" in msg
+                          "cd0=1e+06"), msg
+    assert "starts from the psi = 0 trim at cd0=1e+06, and there is none" in msg
     assert "give x0" in msg
 
 
@@ -148,11 +148,20 @@ def test_newton_x0_error_prints_plain_numbers():
 
 def test_no_root_message_says_none_found_in_the_searched_range():
     with pytest.raises(TrimError) as ei:
-        trim(NORBERG, cd0=200.0)
+        trim(NORBERG, cd0=1e6)
     msg = str(ei.value)
     assert msg.startswith("no steady autorotation found for specimen 'norberg' at psi=0 deg, "
-                          "cd0=200, w=0 m/s: none found for lambda in [0.001, 10]: "), msg
+                          "cd0=1e+06, w=0 m/s: none found for lambda in [1e-06, 10000]: "), msg
     assert "every scanned tip-speed ratio" in msg
+    assert "12-point log scan of lambda in [0.001, 10], then a 61-point scan" in msg
+
+
+@pytest.mark.parametrize("kw", [{"cd0": 100.0}, {"cd0": 200.0}, {"psi": math.radians(-87.0)}])
+def test_equilibria_beyond_lambda_10_are_found(kw):
+    """Issue #11: trim searched lambda in [1e-3, 10] only and said 'no steady autorotation'
+    for Norberg at C_D0 >~ 94 and psi <~ -86.4 deg; the scan now widens before giving up."""
+    tr = trim(NORBERG, **kw)
+    assert tr.lam > 10 and tr.residual < 1e-9
 
 
 def test_proven_no_root_message_is_unchanged():

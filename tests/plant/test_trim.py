@@ -92,8 +92,9 @@ def test_nonpositive_cd0_has_no_autorotation(norberg, cd0):
 
 
 def test_huge_drag_has_no_root_and_says_what_was_tried(norberg):
-    with pytest.raises(TrimError, match=r"lambda in \[0\.001, 10\].*tried a 12-point"):
-        trim(norberg, cd0=200.0)
+    with pytest.raises(TrimError, match=r"lambda in \[1e-06, 10000\].*tried a 12-point.*"
+                                        r"then a 61-point"):
+        trim(norberg, cd0=1e6)
 
 
 def test_batch_error_names_the_failing_specimen(norberg):

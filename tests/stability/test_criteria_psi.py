@@ -52,3 +52,11 @@ def test_criterion_of_marks_only_psi0_arguments():
     assert c.applies and c.role == "stability test"
     with pytest.raises(TypeError):
         Criterion.of("x", "Eq. 29", "stable", 1.0)
+
+
+def test_eq44_is_an_inclusive_bound():
+    """The paper's Eq. 44 reads C_D0 <= bound: a zero margin holds (it was checked strictly)."""
+    from samara_ctrl.stability.criteria import Criterion
+    c = Criterion.of("eq44_cd0", "Eq. 44", "C_D0 <= b", 0.0, 1.0, inclusive=True)
+    assert c.holds
+    assert not Criterion.of("eq36_trace", "Eq. 36", "A33 + A44 < 0", 0.0, 1.0).holds
