@@ -128,3 +128,13 @@ def test_sample_flights_in_examples_data(tmp_path, capsys):
     assert r["effects"] == ["lev_lift_only", "updraft"]
     assert abs(r["parameters"]["k_levl"]["estimate"] - 1.15) < 0.02
     assert abs(r["parameters"]["w"]["estimate"] - 0.05) < 0.005
+
+
+def test_sample_steady_rows_in_examples_data(tmp_path, capsys):
+    from pathlib import Path
+    data = Path(__file__).resolve().parents[2] / "examples" / "data" / "steady_rows.csv"
+    out = tmp_path / "s.json"
+    rc = main(["discover", "norberg", str(data), "--quiet", "--json", str(out)])
+    capsys.readouterr()
+    r = json.loads(out.read_text())
+    assert rc == 0 and r["effect"] == "updraft" and r["data"] == "steady"
