@@ -34,6 +34,12 @@ class _ParamCache:
             return self.base.vector()
         key = tuple(sorted((k, float(v)) for k, v in params.items() if k != "name"))
         if key != self.key:
+            if "cd0" in params and float(params["cd0"]) != self.base.cd0:
+                from samara_ctrl.errors import InputError
+                raise InputError(f"params['cd0'] = {params['cd0']!r}: C_D0 is the system's "
+                                 f"input 'cd0' (the paper's drag coefficient as a control "
+                                 f"input), not a parameter; set it through the input "
+                                 f"signal (U) instead")
             self.vec = SamaraParams.from_params(self.base, dict(params)).vector()
             self.key = key
         return self.vec

@@ -50,3 +50,19 @@ def test_lambda_output_is_eq14_and_finite_at_rest(norberg, norberg_trim):
     assert y[-1] == pytest.approx(-norberg_trim.v0 / (norberg_trim.phi_dot * norberg.radius), rel=1e-12)
     y0 = sys.output(0, np.zeros(4), norberg_trim.u)
     assert np.all(np.isfinite(y0))
+
+
+def test_cd0_in_params_is_refused_loudly(norberg):
+    """cd0 is an input of the system; a params['cd0'] changed nothing before (#11)."""
+    import control as ct
+    import numpy as np
+    import pytest
+    from samara_ctrl.errors import InputError
+    from samara_ctrl.plant import samara_system
+    sys = samara_system(norberg)
+    U = np.tile([[0.0], [norberg.cd0], [0.0]], (1, 2))
+    with pytest.raises(InputError, match=r"params\['cd0'\] = 0.5: C_D0 is the system's input"):
+        ct.input_output_response(sys, [0, 0.01], U, [0.3, 0, 80, -0.8], params={"cd0": 0.5})
+    # the specimen's own value (a full dict) is harmless
+    ct.input_output_response(sys, [0, 0.01], U, [0.3, 0, 80, -0.8],
+                             params={"cd0": norberg.cd0, "f": norberg.f})
