@@ -234,8 +234,10 @@ def test_bad_weights_start_and_which(good):
 
 def test_start_without_autorotation_is_a_trim_error(good):
     p, y = good
+    # C_D0 = 500 has a (barely converging) root at lambda ~ 50 since trim widens its scan;
+    # 1e6 has none in lambda [1e-6, 1e4]
     with pytest.raises(TrimError, match=r"no steady autorotation"):
-        fit_steady(p, *y, x0={"cd0": 500.0})
+        fit_steady(p, *y, x0={"cd0": 1e6})
 
 
 def test_objective_helpers():
