@@ -182,8 +182,10 @@ def steady_adequacy(prob, name: str, rule: dict = ADEQUACY_RULE) -> dict:
                 "threshold": None, "level": rule["level"], "channels": {},
                 "note": "sigma is profiled out: adequacy cannot be judged from the residual "
                         "alone; the held-out comparison decides"}
-    rel = prob.heldout_relative[name]
-    z = rel / np.asarray(prob.sigma)
+    std = getattr(prob, "heldout_standardised", {}).get(name)
+    # held-out errors over their predictive spread (noise and the fit's own uncertainty at
+    # that row) where available (one specimen), else over the noise alone
+    z = std if std is not None else prob.heldout_relative[name] / np.asarray(prob.sigma)
     cols = [k for k in range(len(STEADY_CHANNELS)) if np.isfinite(z[:, k]).any()]
     lvl = rule["level"] / max(len(cols), 1)
     channels = {}
@@ -199,7 +201,8 @@ def steady_adequacy(prob, name: str, rule: dict = ADEQUACY_RULE) -> dict:
     return {"judged": True, "model": name, "chi2_per_n": x, "threshold": thr, "n": int(v.size),
             "level": rule["level"], "adequate": x <= thr and all(
                 ch["adequate"] for ch in channels.values()),
-            "test": "held-out relative errors / given sigma: chi2/N against the "
+            "test": "held-out relative errors / their predictive spread (given sigma and the "
+                    "training fit's uncertainty at the row): chi2/N against the "
                     f"{100 * (1 - rule['level']):.0f} % point of chi2_N/N", "channels": channels}
 
 

@@ -75,6 +75,7 @@ class SteadyProblem(SteadyRows, Problem):
             self.splitter = LeaveOneRowOut(len(self.rows))
         self.holdout = self.splitter.description
         self.heldout_relative = {}
+        self.heldout_standardised = {}
 
     def validate(self, base):
         """Check the rows against the specimens and that they can test an effect.
@@ -248,6 +249,7 @@ class SteadyProblem(SteadyRows, Problem):
         n_rows, several = len(self.rows), len(self.specs) >= 2
         rel = np.full((n_rows, 3), np.nan)
         tru = np.full((n_rows, 3), np.nan)
+        std = np.full((n_rows, 3), np.nan)
         r_ho = []
         for train, fold in self.folds():
             if several:
@@ -258,17 +260,39 @@ class SteadyProblem(SteadyRows, Problem):
                 fh = self.solve(extra, fold, fixed=fixed)
             else:
                 fh = self.solve(extra, train)
-            r_ho.append(self.residual(fh["names"], fh["values"], fold)[0])
+            r_f, J_f = self.residual(fh["names"], fh["values"], fold)
+            r_ho.append(r_f)
+            if not several:
+                std[fold] = self._standardised(fh, fold, r_f, J_f)
             rl, tr = self.relative_errors(fh["names"], fh["values"], fold)
             rel[fold] = rl
             if tr is not None:
                 tru[fold] = tr
         r_ho = np.concatenate(r_ho)
         self.heldout_relative[name] = rel
+        self.heldout_standardised[name] = None if several else std
         out = {"identifiable": True, "bic": fit.bic, "holdout_chi2": float(r_ho @ r_ho),
                "gap": self.gap(rel), "parameters": fit.parameters}
         if self.truth is not None:
             out["truth_gap"] = self.gap(tru)
+        return out
+
+    def _standardised(self, fh, fold, r_f, J_f):
+        """Held-out residuals of ``fold`` divided by their predictive spread.
+
+        A row predicted by a fit to the other rows errs by its noise *and* by the
+        fit's own uncertainty there: ``var = sigma^2 (1 + diag(J_f C J_f^T))`` with
+        ``C = (J_t^T J_t)^+`` of the training fit (normalised units).  Dividing by it
+        makes a right model's held-out values N(0, 1), as the adequacy test assumes;
+        without it a few rows spanning psi fail it (high leverage at the ends).
+        """
+        free = fh["free"]
+        Jt = fh["J"] / fh["scale"]
+        C = np.linalg.pinv(Jt.T @ Jt)
+        Jh = J_f[:, free]
+        var = 1.0 + np.einsum("ij,jk,ik->i", Jh, C, Jh)
+        out = np.full((len(fold), 3), np.nan)
+        out[self.mask[fold]] = r_f / np.sqrt(np.maximum(var, 1.0))
         return out
 
     def not_identifiable(self, name) -> dict:

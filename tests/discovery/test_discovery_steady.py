@@ -329,3 +329,20 @@ def test_candidates_constant():
     assert set(CANDIDATES) == {"none", "lev_lift", "lev_lift_only", "lev_drag", "lev_span",
                                "roll_offset", "seed_drag", "seed_drag_lin", "added_mass",
                                "updraft", "theta_bias", "phi_dot_bias", "v0_bias"}
+
+
+def test_steady_adequacy_standardises_held_out_rows_by_their_predictive_spread():
+    """A held-out row predicted by a fit to the other rows errs by its noise and by the
+    fit's uncertainty there; standardised, a right model's chi2/N is ~1 (it was ~1.5 on
+    five rows spanning psi, so right models were judged inadequate)."""
+    from samara_ctrl.discovery.adequacy import steady_adequacy
+    new, old = [], []
+    for seed in range(10):
+        rows = generate_steady("norberg", "updraft", 0.1, noise=0.01, seed=seed,
+                               psi=[math.radians(d) for d in (-4, -2, 0, 2, 4)])
+        d = Discovery("norberg", candidates=["updraft"]).fit(
+            rows, sigma={"theta": 0.01, "phi_dot": 0.01, "v0": 0.01})
+        new.append(steady_adequacy(d.problem_, "updraft")["chi2_per_n"])
+        d.problem_.heldout_standardised["updraft"] = None
+        old.append(steady_adequacy(d.problem_, "updraft")["chi2_per_n"])
+    assert 0.7 < np.mean(new) < 1.35 and np.mean(new) < np.mean(old) - 0.2, (new, old)
