@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pathlib import Path
 
 from samara_ctrl.errors import InputError
 
@@ -68,9 +69,11 @@ def plot_transient(d, fig=None, flight: int = 0):
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time t (s)")
     gb, ga = d.gap_before_["all"], d.gap_after_["all"]
-    fig.suptitle(f"{d.base.name}, {fd.flight.source} predicted while held out "
-                 f"({d.holdout_})\neffect: {d.effect_}; held-out gap, all flights: "
-                 f"{gb:.4f} -> {ga:.4f}", fontsize=10)
+    src = Path(str(fd.flight.source)).name          # a long path would run off the figure
+    how = d.holdout_.split(";")[0]                   # the scheme; the details are in the JSON
+    fig.suptitle(f"{d.base.name}, {src} predicted while held out ({how})\n"
+                 f"effect: {d.effect_}; held-out gap, all flights: {gb:.4f} -> {ga:.4f}",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -113,7 +116,7 @@ def plot_steady(d, fig=None):
     axes[-1].set_xticks(xs, labels, rotation=30, ha="right", fontsize=8)
     axes[-1].set_xlabel("held-out steady row")
     gb, ga = d.gap_before_["all"], d.gap_after_["all"]
-    fig.suptitle(f"steady data ({d.holdout_}); effect: {d.effect_}; "
+    fig.suptitle(f"steady data ({d.holdout_.split(';')[0]}); effect: {d.effect_}; "
                  f"gap {gb:.4f} -> {ga:.4f} (RMS relative error)")
     fig.tight_layout()
     return fig
