@@ -127,8 +127,10 @@ def cmd_linearize(args):
 
 def cmd_simulate(args):
     from samara_ctrl.plant import simulate, trim
-    outs = check_outputs({"--csv": args.csv, "--plot": args.plot}, [args.specimen],
-                         force=args.force)
+    json_path = None if args.json == STDOUT else args.json
+    outs = check_outputs({"--csv": args.csv, "--plot": args.plot, "--json": json_path},
+                         [args.specimen], force=args.force)
+    say = _say(args)
     p = _specimen(args.specimen)
     psi = math.radians(args.psi)
     resp = simulate(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
@@ -139,26 +141,34 @@ def cmd_simulate(args):
         print(f"note: no trim to compare with ({exc})", file=sys.stderr)
     x = resp.states
     k = int(np.argmin(x[3]))
-    print(f"Simulated {p.name!r} for {args.t_end:g} s from x0={args.x0 or [0, 0, 0, 0]}:")
-    print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.4g} s")
+    print(f"Simulated {p.name!r} for {args.t_end:g} s from x0={args.x0 or [0, 0, 0, 0]}:",
+          file=say)
+    print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.4g} s", file=say)
     print(f"  final: theta={math.degrees(x[0, -1]):.3f} deg, phi_dot={x[2, -1] / (2 * math.pi):.3f} "
-          f"rev/s, v0={x[3, -1]:.4f} m/s")
+          f"rev/s, v0={x[3, -1]:.4f} m/s", file=say)
     if tr is not None:
         print(f"  trim:  theta={tr.theta_deg:.3f} deg, phi_dot={tr.phi_dot_rev_s:.3f} rev/s, "
-              f"v0={tr.v0:.4f} m/s")
+              f"v0={tr.v0:.4f} m/s", file=say)
+    if args.json:
+        _write_json({"specimen": p.name, "psi": psi, "cd0": p.cd0_input(args.cd0),
+                     "t_end": args.t_end, "x0": list(map(float, x[:4, 0])),
+                     "final": dict(zip(("theta", "theta_dot", "phi_dot", "v0"),
+                                       map(float, x[:4, -1]))),
+                     "peak_descent_speed": float(-x[3, k]), "peak_time": float(resp.time[k]),
+                     "trim": None if tr is None else tr.to_dict()}, args.json, outs)
     if args.csv:
         with atomic_write(outs["--csv"], newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(["t", "theta", "theta_dot", "phi_dot", "v0"])
             for i in range(resp.time.size):
                 wr.writerow([f"{resp.time[i]:.6g}"] + [f"{v:.10g}" for v in x[:4, i]])
-        print(f"  wrote {args.csv}")
+        print(f"  wrote {args.csv}", file=say)
     if args.plot:
         def figure():
             from samara_ctrl.plots import plot_transient
             return plot_transient(resp, labels=["simulation"], trim=tr,
                                   title=f"{p.name}: transient from x0={args.x0 or 'rest'}")
-        _save_plot(figure, outs["--plot"], args.plot, 120)
+        _save_plot(figure, outs["--plot"], args.plot, 120, file=say)
 
 
 def _json_outputs(args, inputs=()):
@@ -208,11 +218,16 @@ class _Parser(argparse.ArgumentParser):
 
 def cmd_report(args):
     from samara_ctrl.report import write_report
+    json_path = None if args.json == STDOUT else args.json
+    outs = check_outputs({"--json": json_path}, [args.specimen], force=args.force)
+    say = _say(args)
     res = write_report(args.specimen, args.out, psi=math.radians(args.psi), cd0=args.cd0,
                        controller=args.controller, force=args.force)
     for p in res["paths"]:
-        print(f"wrote {p}")
+        print(f"wrote {p}", file=say)
     d = res["json"]
+    if args.json:                          # a copy of report.json where the user asks
+        _write_json(d, args.json, outs)
     if not res["ok"]:
         raise CLIError(f"no equilibrium for {d['specimen']!r} (report written to {args.out}): "
                        f"{d['error']}")
@@ -222,7 +237,8 @@ def cmd_report(args):
     print(f"{d['specimen']}: {'STABLE' if d['stable'] else 'UNSTABLE'}; dominant eigenvalue "
           f"{d['dominant_eigenvalue']['real']:.3f}, rise time {d['rise_time']:.3f} s; "
           f"criteria failing: {', '.join(failing) if failing else 'none'}"
-          + (f"; not applicable at psi != 0 (derived for psi = 0): {', '.join(na)}" if na else ""))
+          + (f"; not applicable at psi != 0 (derived for psi = 0): {', '.join(na)}" if na else ""),
+          file=say)
     return 0 if d["stable"] else EXIT_VERDICT
 
 
@@ -411,6 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--t-end", type=_positive, default=3.0, metavar="S", help="final time (s)")
     sp.add_argument("--csv", metavar="OUT", help="write t,theta,theta_dot,phi_dot,v0 (SI)")
     sp.add_argument("--plot", metavar="OUT.png", help="write a four-panel plot")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="the summary (final state, peak descent, trim) as JSON: to stdout "
+                         "('-' or no value) or to OUT")
     _force(sp)
     sp.set_defaults(func=cmd_simulate)
 
@@ -420,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="folder for report.html, report.md and report.json")
     sp.add_argument("--controller", choices=["lqr"], default=None,
                     help="add a controller section (LQR designs: poles and loop margins)")
+    sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
+                    help="also the report's JSON: to stdout ('-' or no value) or to OUT")
     sp.add_argument("--force", action="store_true",
                     help="replace report files in DIR even if an earlier report did not write "
                          "them (without it, only files recorded unchanged in DIR's manifest are "

@@ -414,3 +414,15 @@ def test_discover_takes_the_specimen_first_and_notes_the_old_option(capsys, tmp_
     assert rc == 1 and "needs the specimen first" in err
     rc, out, err = run(capsys, "discover", "--specimen", "norberg", str(p), "--quiet")
     assert rc == 0 and "deprecated" in err and "verdict:" in out
+
+
+@pytest.mark.parametrize("argv", [["simulate", "norberg", "--t-end", "0.3"],
+                                  ["report", "norberg", "--out", "{tmp}/rep"]])
+def test_json_everywhere(capsys, tmp_path, argv):
+    """--json [OUT|-] on simulate and report too (#11: one grammar)."""
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    rc, out, err = run(capsys, *argv, "--json", "-")
+    assert rc == 0 and json.loads(out)["specimen"] == "norberg"
+    path = tmp_path / "copy.json"
+    rc, out, err = run(capsys, *argv, "--json", str(path), "--force")
+    assert rc == 0 and json.loads(path.read_text())["specimen"] == "norberg"
