@@ -32,23 +32,16 @@ def screened(prob, fit, names, scores, parent="none", log=None):
     n_keep = SCREEN_KEEP if parent == "none" else SCREEN_KEEP_ADDED
     keep = sorted((n for n in names if drop[n] >= SCREEN_MIN_DROP and n not in dup),
                   key=lambda n: -drop[n])[:n_keep]
-    for n in names:
-        if n not in keep and n not in dup:
-            full = combine(parent, n)
-            scores[full] = {"identifiable": True, "screened_out": True, "bic": None,
-                            "holdout_chi2": None, "gap": None, "parameters": None,
-                            "predicted_chi2_drop": drop[n],
-                            "note": f"screened out: adding {n} to {parent} would lower "
-                                    f"chi2 by {drop[n]:.3g} (score test), less than the "
-                                    f"{n_keep} best"}
     twins = {combine(parent, n): combine(parent, t) for n, t in dup.items() if t in keep}
-    for n, t in dup.items():
-        if t not in keep:
-            scores[combine(parent, n)] = {
-                "identifiable": True, "screened_out": True, "bic": None,
-                "holdout_chi2": None, "gap": None, "parameters": None,
-                "predicted_chi2_drop": drop[n],
-                "note": f"screened out with {t}, which it imitates exactly here"}
+    for n in names:
+        if n in keep or combine(parent, n) in twins:
+            continue
+        why = (f"screened out with {dup[n]}, which it imitates exactly here" if n in dup else
+               f"screened out: adding {n} to {parent} would lower chi2 by {drop[n]:.3g} "
+               f"(score test), less than the {n_keep} best")
+        scores[combine(parent, n)] = {"identifiable": True, "screened_out": True, "bic": None,
+                                      "holdout_chi2": None, "gap": None, "parameters": None,
+                                      "predicted_chi2_drop": drop[n], "note": why}
     if log:
         log(f"  screened ({parent}): " + ", ".join(
             f"{n} {drop[n]:.3g}" + (f" (= {dup[n]})" if n in dup else "")

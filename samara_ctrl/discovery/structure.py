@@ -97,8 +97,14 @@ def screen(r: np.ndarray, J0: np.ndarray, cols: dict, duplicates: dict | None = 
         ``{candidate: predicted chi2 drop}`` (0 for a column in the span of ``J0``).
     """
     out, kept = {}, {}
-    for name, c in cols.items():
-        C = projected(J0, np.atleast_2d(np.asarray(c, float).T).T)
+    blocks = {name: np.atleast_2d(np.asarray(c, float).T).T for name, c in cols.items()}
+    if not blocks:
+        return out
+    # one projection (one QR of J0) for every candidate column at once
+    P = projected(J0, np.column_stack(list(blocks.values())))
+    edges = np.cumsum([0] + [b.shape[1] for b in blocks.values()])
+    for (name, c), a, b in zip(blocks.items(), edges[:-1], edges[1:]):
+        C = P[:, a:b]
         norm = np.linalg.norm(C, axis=0)
         if not np.any(norm > 1e-12 * max(np.linalg.norm(c), 1e-300)):
             out[name] = 0.0
@@ -147,13 +153,17 @@ def equivalences(J0: np.ndarray, cols: dict, selected: list, rows: dict) -> list
     """
     out = []
     meas = rows["measured"]
+    names = list(cols)
+    allc = np.column_stack([cols[n] for n in names])
     for a in selected:
         others = [cols[s] for s in selected if s != a]
         base = np.column_stack([J0] + others) if others else J0
-        for b, cb in cols.items():
+        proj = projected(base[meas], allc[meas])          # every candidate, one QR
+        pa = proj[:, names.index(a)]
+        for j, (b, cb) in enumerate(cols.items()):
             if b in selected:
                 continue
-            pa, pb = projected(base[meas], np.column_stack([cols[a], cb])[meas]).T
+            pb = proj[:, j]
             gap = 1.0 - _cos(pa, pb)
             if gap > EQUIVALENCE_TOL:
                 continue
