@@ -1,7 +1,8 @@
 """Discovery speed (issue #10, item 8): cost against the number of flights, and the CLI.
 
 1. ``Discovery.fit`` on k = 2, 3, 4, 6 flights (norberg, a hidden 0.1 m/s updraft,
-   1 % noise, 1.5 s at 100 Hz each), held-out folds by one Gauss-Newton step (the
+   1 % noise; written by ``independent_flights.py``, the separately written model, not
+   the toolbox's generator), held-out folds by one Gauss-Newton step (the
    default) and by refitting every fold (``refit_folds=True``, the previous scheme),
    interleaved, median of ``--repeat`` runs each; the exponent of a power law fitted to
    the medians (target: <= 1.3 for the default).
@@ -26,13 +27,6 @@ import tempfile
 import time
 from pathlib import Path
 
-X0S = [None, [math.radians(30), 0.0, 2 * 2 * math.pi, -0.2],
-       [math.radians(10), 0.5, 8 * 2 * math.pi, -1.0],
-       [math.radians(60), -0.3, 6 * 2 * math.pi, -0.6],
-       [math.radians(20), 0.2, 3 * 2 * math.pi, -0.9],
-       [math.radians(40), 0.0, 10 * 2 * math.pi, -0.3]]
-
-
 def _uptime() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -40,17 +34,29 @@ def _uptime() -> str:
         return "uptime unavailable"
 
 
-def flights(k):
-    from samara_ctrl.flightdata import generate_flight
-    return [generate_flight("norberg", "updraft", 0.1, seed=j, x0=X0S[j % len(X0S)])
-            for j in range(k)]
+def flights(k, folder):
+    """``k`` flights of the independent model (3 per seed), read back from CSV."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import independent_flights as gen
+    from samara_ctrl.flightdata import read_data_csv
+    out, paths, seed = [], [], 0
+    while len(out) < k:
+        ds = gen.make_dataset({"id": seed, "specimen": "norberg", "form": "updraft",
+                               "size": 0.1, "noise": 0.01, "rho": 0.0, "seed": 100 + seed})
+        for p in gen.write_dataset(ds, Path(folder) / f"seed{seed}"):
+            if len(out) < k:
+                out += read_data_csv(p)
+                paths.append(str(p))
+        seed += 1
+    return out, paths
 
 
 def scaling(ks, repeat):
     from samara_ctrl.discovery import Discovery
     rows = {}
+    tmp = tempfile.mkdtemp(prefix="samara_speed_")
     for k in ks:
-        fl = flights(k)
+        fl, _ = flights(k, Path(tmp) / f"k{k}")
         Discovery("norberg").fit(fl)                       # warm the integrator caches
         times = {"step": [], "refit": []}
         for _ in range(repeat):
@@ -74,11 +80,7 @@ def scaling(ks, repeat):
 
 def cli(repeat):
     with tempfile.TemporaryDirectory() as tmp:
-        paths = []
-        for j, fl in enumerate(flights(3)):
-            p = Path(tmp) / f"f{j}.csv"
-            fl.to_csv(p)
-            paths.append(str(p))
+        _, paths = flights(3, tmp)
         cmd = [sys.executable, "-m", "samara_ctrl", "discover", "norberg",
                *paths, "--quiet", "--json", str(Path(tmp) / "d.json"), "--force"]
         env = dict(os.environ)
