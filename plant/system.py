@@ -2,12 +2,12 @@
 
 The update and output functions call the compiled CasADi functions of
 :mod:`samara_ctrl.plant.model` (the one model definition); the physical
-parameters travel in python-control's ``params`` dict.
+parameters travel in python-control's ``params`` dict.  python-control is
+imported when a system is built, not with this module.
 """
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
@@ -83,6 +83,8 @@ def samara_system(spec="norberg", *, with_position: bool = False, n_nodes: int =
     >>> tr = trim(specimen("norberg"))
     >>> xe, ue = ct.find_operating_point(sys, tr.x, tr.u)
     """
+    import control as ct
+
     base = as_params(spec)
     model = get_model(n_nodes, with_position)
     f, h = model.f, model.h

@@ -12,8 +12,6 @@ import json
 import math
 import sys
 
-import numpy as np
-
 from samara_ctrl.errors import SamaraError
 from samara_ctrl.output_files import atomic_write, check_outputs, save_figure
 
@@ -79,6 +77,7 @@ def _x0(arg: str):
 
 
 def _fmt_matrix(name, M, rows, cols):
+    import numpy as np
     width = max(10, *(len(c) + 1 for c in cols))
     lines = [f"{name} =", " " * 12 + "".join(f"{c:>{width}}" for c in cols)]
     for r, row in zip(rows, np.atleast_2d(M)):
@@ -98,6 +97,7 @@ def cmd_trim(args):
 
 
 def cmd_linearize(args):
+    import numpy as np
     from samara_ctrl.plant import linearize, trim
     p = _specimen(args.specimen)
     outs = _json_outputs(args)
@@ -140,7 +140,7 @@ def cmd_simulate(args):
         tr = None
         print(f"note: no trim to compare with ({exc})", file=sys.stderr)
     x = resp.states
-    k = int(np.argmin(x[3]))
+    k = int(x[3].argmin())
     print(f"Simulated {p.name!r} for {args.t_end:g} s from x0={args.x0 or [0, 0, 0, 0]}:",
           file=say)
     print(f"  peak descent speed {-x[3, k]:.4f} m/s at t={resp.time[k]:.4g} s", file=say)
