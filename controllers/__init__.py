@@ -16,18 +16,34 @@
 * :mod:`.mpc` - the MPC runtime (:class:`MPCController`: call, reset,
   fallback, statistics, plan);
 * :mod:`.codegen` - the compiled-code cache (private folder, verified artefacts).
+
+The names below are imported on first use (PEP 562): ``import
+samara_ctrl.controllers`` costs nothing, and ``from samara_ctrl.controllers
+import design_lqr`` imports the LQR's modules only, not the MPC's.
 """
 
-from .actuators import CL_INPUTS, CL_STATES, ControlledPlant, DragActuator, FlapServo, controlled_plant
-from .loops import (CHANNELS, DEFAULT_MPC_SCALES, DEFAULT_SCALES, INPUT_NAMES, LOOPS, MIMO_SCALES,
-                    OUTPUT_NAMES, ActuatorRangeError, LimitedCommands, box_limits, channels,
-                    check_actuator_range, check_loop, rate_limits)
-from .lqr import LQRController, design_lqr, loop_margins
-from .iosys import REF_NAMES, discrete_plant, lqr_iosystem, sampled_iosystem
-from .mpc import MPCController
-from .mpc_solver import MPCSolver, StepFailure
-from .ocp import DEFAULT_QPSOL, DEFAULT_SOLVER, QP_SOLVERS, SOLVERS, MPCProblem, SolverSettings, build_solver
-from .reachability import ReachableTable, ReferenceTargets, UnreachableReference, reference_trim, steady_map
+import importlib as _importlib
+
+#: public names, by the submodule that defines them (imported on first use)
+_LAZY = {
+    **dict.fromkeys(("CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapServo",
+                     "controlled_plant"), "actuators"),
+    **dict.fromkeys(("CHANNELS", "DEFAULT_MPC_SCALES", "DEFAULT_SCALES", "INPUT_NAMES", "LOOPS",
+                     "MIMO_SCALES", "OUTPUT_NAMES", "ActuatorRangeError", "LimitedCommands",
+                     "box_limits", "channels", "check_actuator_range", "check_loop",
+                     "rate_limits"), "loops"),
+    **dict.fromkeys(("LQRController", "design_lqr", "loop_margins"), "lqr"),
+    **dict.fromkeys(("REF_NAMES", "discrete_plant", "lqr_iosystem", "sampled_iosystem"), "iosys"),
+    "MPCController": "mpc",
+    **dict.fromkeys(("MPCSolver", "StepFailure"), "mpc_solver"),
+    **dict.fromkeys(("DEFAULT_QPSOL", "DEFAULT_SOLVER", "QP_SOLVERS", "SOLVERS", "MPCProblem",
+                     "SolverSettings", "build_solver"), "ocp"),
+    **dict.fromkeys(("ReachableTable", "ReferenceTargets", "UnreachableReference",
+                     "reference_trim", "steady_map"), "reachability"),
+}
+#: submodules reachable as attributes (``samara_ctrl.controllers.lqr``) before an import
+_SUBMODULES = frozenset({"actuators", "codegen", "iosys", "loops", "lqr", "margins", "mpc",
+                         "mpc_solver", "ocp", "prediction", "reachability", "transcription"})
 
 __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapServo",
            "controlled_plant", "LQRController", "design_lqr", "loop_margins", "LOOPS",
@@ -41,3 +57,17 @@ __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapSer
            # MPC: description + settings -> solver -> runtime
            "MPCProblem", "SolverSettings", "build_solver", "MPCSolver", "StepFailure",
            "MPCController", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL"]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(_importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return _importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from samara_ctrl.plant import DEFAULT_NODES, TrimResult, as_params, linearize, trim
+from samara_ctrl.plant import DEFAULT_NODES, TrimResult, as_params, trim
 from samara_ctrl.results import JSONResult
 
 from .criteria import cd0_bounds, evaluate_criteria
@@ -310,7 +310,8 @@ def analyse(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
     else:
         n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
         tr = trim(as_params(spec), psi, cd0, w, n_nodes=n_nodes)
-    A = np.asarray(linearize(tr, n_nodes=n_nodes).A)
+    from samara_ctrl.plant import jacobians      # the A of linearize(tr), without a StateSpace
+    A = jacobians(tr.x, tr.u, tr.params, n_nodes=n_nodes)[0]
     parts = decompose(A)
     eig_A = eigen_table(A)
     tr_time, dom = rise_time(eig_A)
