@@ -41,6 +41,7 @@ def _heavy_after(code: str) -> list[str]:
     "import samara_ctrl.cli; samara_ctrl.cli.build_parser().parse_args(['trim', 'norberg'])",
     "import samara_ctrl.plant",
     "import samara_ctrl.controllers",
+    "import samara_ctrl.stability",
     "from samara_ctrl.plant import specimen, trim, trim_batch, TrimError, SpecimenError",
     "from samara_ctrl.errors import SamaraError, TrimError, SpecimenError",
 ])
