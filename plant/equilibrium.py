@@ -20,7 +20,12 @@ Two solvers share the one model definition of :mod:`samara_ctrl.plant.model`:
 
     All four steps evaluate the model's own right-hand side; no equation
     is written here again.  Vectorised over specimens by
-    :func:`trim_batch`.
+    :func:`trim_batch`.  Both run as compiled CasADi calls
+    (:mod:`._trim_fused`: the scan, a fixed number of the same Newton
+    steps and the residual check in one function; batches seeded from a
+    few solved columns); a column the compiled path does not accept is
+    decided by the step-by-step Python procedure, which gives the same
+    result or raises the same :class:`TrimError`.
 ``method="newton"``
     Damped Newton on the full residual ``f(x, u) = 0`` for
     ``(theta, phi_dot, v0)`` with the exact AD Jacobian, from ``x0`` or by
@@ -274,6 +279,26 @@ def trim_batch(p, psi=0.0, cd0=None, w=0.0, *, n_nodes: int = DEFAULT_NODES,
     if cd0 is None:
         raise InputTypeError("trim_batch needs cd0 (scalar or one per specimen)")
     u = np.vstack([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in (psi, cd0, w)])
+    from ._trim_fused import trim_columns
+    x, lam, res, ok = trim_columns(u, p, n_nodes)
+    if not ok.all():
+        # the Python procedure decides every column the compiled one did not accept;
+        # if it fails, it fails on the whole batch so the error names the same column
+        bad = np.flatnonzero(~ok)
+        try:
+            sub = _paper_python(p[:, bad], u[:, bad], n_nodes, None)
+        except Exception:                  # noqa: BLE001 - the full run raises it again
+            return _paper_python(p, u, n_nodes, names)
+        x[:, bad], lam[bad], res[bad] = sub.x, sub.lam, sub.residual
+    return BatchTrim(x=x, u=u, p=p, lam=lam, residual=res)
+
+
+def _paper_python(p, u, n_nodes, names) -> BatchTrim:
+    """The paper's procedure step by step in Python (the compiled path's reference and fallback).
+
+    Gives every error message of :func:`trim_batch`.
+    """
+    n = p.shape[1]
     lam, g_ref = solve_lambda(p, u, n_nodes=n_nodes, names=names, return_g=True)
     radius = p[_IR]
     zeros = np.zeros(n)
@@ -453,8 +478,11 @@ def trim(params: SamaraParams, psi: float = 0.0, cd0: float | None = None, w: fl
     cd0 = params.cd0_input(cd0)
     _check_inputs(psi, cd0, w)
     if method == "paper":
-        bt = trim_batch(params.vector(), psi, cd0, w, n_nodes=n_nodes, names=[params.name])
-        x, u, lam, res = bt.x[:, 0], bt.u[:, 0], float(bt.lam[0]), float(bt.residual[0])
+        from ._trim_fused import trim_one
+        x, u, lam, res = trim_one(params.vector(), float(psi), float(cd0), float(w), n_nodes)
+        if x is None:         # not accepted by the compiled trim: the Python procedure decides
+            bt = _paper_python(params.vector()[:, None], u[:, None], n_nodes, [params.name])
+            x, lam, res = bt.x[:, 0], float(bt.lam[0]), float(bt.residual[0])
     elif method == "newton":
         from ._newton import newton_trim
         x, u, res = newton_trim(params, float(psi), float(cd0), float(w), x0, n_nodes)

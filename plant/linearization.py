@@ -6,7 +6,6 @@ model definition, evaluated at the equilibrium; nothing is differenced.
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, get_model
@@ -49,7 +48,7 @@ def jacobians(x, u, params: SamaraParams, *, n_nodes: int = DEFAULT_NODES,
 
 def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, *,
               n_nodes: int | None = None, with_position: bool = False,
-              name: str | None = None) -> ct.StateSpace:
+              name: str | None = None):
     """Linearise the samara model exactly about a steady autorotation.
 
     Parameters
@@ -87,6 +86,7 @@ def linearize(spec, psi: float = 0.0, cd0: float | None = None, w: float = 0.0, 
     else:
         n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
         tr = trim(spec, psi, cd0, w, n_nodes=n_nodes)
+    import control as ct             # python-control only when a StateSpace is asked for
     model = get_model(n_nodes, with_position)
     x = tr.x if not with_position else np.concatenate([tr.x, [0.0, 0.0]])
     A, B, C, D = jacobians(x, tr.u, tr.params, n_nodes=n_nodes, with_position=with_position)
