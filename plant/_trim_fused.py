@@ -46,8 +46,11 @@ from .model import INPUTS, PARAM_NAMES, get_model, parallel_map
 #: Newton steps unrolled into the compiled trim; a column that needs more
 #: falls back to the Python loop (which allows 60).
 N_NEWTON = 10
-#: Newton steps of the seeded (batch) variant, which starts next to the root.
+#: Newton steps of the seeded (batch) variant, which starts next to the root:
+#: 3 when the seed's first-order step from its anchor is below 0.5 % of lambda
+#: (its error is then of order 1e-5), else 4 (else 5 above 10 %).
 N_NEWTON_SEEDED = 4
+_STEPS_BY_SIZE = ((0.005, 3), (0.1, 4), (np.inf, 5))
 #: Batches up to this size use the full function for every column.
 _DIRECT = 64
 #: Anchor columns of a larger batch: one in this many, within these bounds.
@@ -63,7 +66,7 @@ def _newton_steps(newton, lam, lo, hi, u, p, n_steps):
     """``n_steps`` of the safeguarded Newton of ``solve_lambda``, frozen once converged."""
     done = ca.SX(0)
     for _ in range(n_steps):
-        y, dy = newton(lam, u, p)[:2]
+        y, dy, g = newton(lam, u, p)
         neg = y < 0
         lo_n = ca.if_else(neg, lam, lo)
         hi_n = ca.if_else(neg, hi, lam)
@@ -76,13 +79,19 @@ def _newton_steps(newton, lam, lo, hi, u, p, n_steps):
         lo = ca.if_else(done, lo, lo_n)
         hi = ca.if_else(done, hi, hi_n)
         done = ca.logic_or(done, close)
-    return lam, done
+    return lam, done, g
 
 
-def _finish(fns, lam, u, p):
-    """State, scaled residual and the lift check at the Eq. 20 root ``lam``."""
+def _finish(fns, lam, u, p, g_ref):
+    """State, scaled residual and the lift check at the Eq. 20 root ``lam``.
+
+    ``g_ref`` is ``tan(theta)`` from the model at ``lam`` (or at the last
+    Newton iterate, within 1e-13 of it), ``None`` to evaluate it at ``lam``.
+    """
     from .equilibrium import _IR, RESIDUAL_TOL
-    theta = ca.atan(fns["yaw_newton"](lam, u, p)[2])
+    if g_ref is None:
+        g_ref = fns["yaw_newton"](lam, u, p)[2]
+    theta = ca.atan(g_ref)
     a, b = fns["heave"](lam, theta, u, p)
     phi_dot = ca.sqrt(-a / b)
     x = ca.vertcat(theta, 0, phi_dot, u[2] - lam * phi_dot * p[_IR])
@@ -95,11 +104,12 @@ def _finish(fns, lam, u, p):
 
 
 @functools.lru_cache(maxsize=None)
-def fused_trim(n_nodes: int, k: int | None = None) -> ca.Function:
+def fused_trim(n_nodes: int, k: int | None = None, n_steps: int = N_NEWTON_SEEDED) -> ca.Function:
     """The compiled trim (see module doc).
 
-    ``k=None``: ``(u, p) -> (x, lam, residual, ok)`` with the full scan;
-    ``k`` an interval of the scan grid: ``(u, p, seed) -> (...)``, seeded.
+    ``k=None``: ``(u, p) -> (x, lam, residual, ok)`` with the full scan and
+    :data:`N_NEWTON` steps; ``k`` an interval of the scan grid:
+    ``(u, p, seed) -> (...)``, seeded, ``n_steps`` Newton steps.
     """
     from .equilibrium import LAMBDA_RANGE, _N_SCAN, _ref_functions
     fns = dict(_ref_functions(n_nodes), n_nodes=n_nodes)
@@ -123,17 +133,18 @@ def fused_trim(n_nodes: int, k: int | None = None) -> ca.Function:
             has_root = ca.logic_and(has_root, y < 0)
         lo, hi = ca.SX(grid[k]), ca.SX(grid[k + 1])
         lam0 = ca.fmin(ca.fmax(seed, lo), hi)
-        n_steps, ins, names = N_NEWTON_SEEDED, [u, p, seed], ["u", "p", "seed"]
-    lam, done = _newton_steps(fns["yaw_newton"], lam0, lo, hi, u, p, n_steps)
-    x, res, ok = _finish(fns, lam, u, p)
+        ins, names = [u, p, seed], ["u", "p", "seed"]
+    lam, done, g_last = _newton_steps(fns["yaw_newton"], lam0, lo, hi, u, p, n_steps)
+    # the full trim evaluates tan(theta) at the root, as the Python loop does
+    x, res, ok = _finish(fns, lam, u, p, None if k is None else g_last)
     ok = ca.logic_and(ok, ca.logic_and(has_root, done))
-    name = "samara_trim_fused" if k is None else f"samara_trim_seeded_{k}"
+    name = "samara_trim_fused" if k is None else f"samara_trim_seeded_{k}_{n_steps}"
     return ca.Function(name, ins, [x, lam, res, ok], names, ["x", "lam", "residual", "ok"])
 
 
 @functools.lru_cache(maxsize=256)
-def _mapped(n_nodes: int, k, n: int) -> ca.Function:
-    return parallel_map(fused_trim(n_nodes, k), n)
+def _mapped(n_nodes: int, k, n: int, n_steps: int = N_NEWTON_SEEDED) -> ca.Function:
+    return parallel_map(fused_trim(n_nodes, k, n_steps), n)
 
 
 @functools.lru_cache(maxsize=None)
@@ -147,8 +158,8 @@ def _sensitivity(n_nodes: int) -> ca.Function:
                        [-ca.jacobian(y, z) / ca.jacobian(y, lam)])
 
 
-def _run(n_nodes, k, cols, *args):
-    out = _mapped(n_nodes, k, cols)(*args)
+def _run(n_nodes, k, cols, *args, n_steps=N_NEWTON_SEEDED):
+    out = _mapped(n_nodes, k, cols, n_steps)(*args)
     return tuple(np.asarray(o) for o in out)
 
 
@@ -171,54 +182,81 @@ def trim_columns(u: np.ndarray, p: np.ndarray, n_nodes: int):
     if n <= _DIRECT:
         x, lam, res, ok = _run(n_nodes, None, n, u, p)
         return x, lam.ravel(), res.ravel(), ok.ravel() > 0
-    x = np.empty((4, n))
-    lam, res, ok = np.empty(n), np.empty(n), np.zeros(n, dtype=bool)
-    # 1. anchors, full scan
-    n_anchors = min(max(n // _ANCHOR_EVERY, _ANCHORS_MIN), _ANCHORS_MAX)
-    anchors = np.unique(np.linspace(0, n - 1, n_anchors).round().astype(int))
-    xa, la, ra, oka = _run(n_nodes, None, anchors.size, u[:, anchors], p[:, anchors])
-    oka = oka.ravel() > 0
-    x[:, anchors], lam[anchors], res[anchors], ok[anchors] = xa, la.ravel(), ra.ravel(), oka
-    anchors, la = anchors[oka], la.ravel()[oka]
-    rest = np.setdiff1d(np.arange(n), anchors)
-    if anchors.size and rest.size:
-        _seeded(u, p, n_nodes, anchors, la, rest, x, lam, res, ok)
-    todo = np.flatnonzero(~ok)
-    if todo.size:                            # unseeded or refused seeds: full scan
-        xt, lt, rt, okt = _run(n_nodes, None, todo.size, u[:, todo], p[:, todo])
-        x[:, todo], lam[todo], res[todo], ok[todo] = xt, lt.ravel(), rt.ravel(), okt.ravel() > 0
-    return x, lam, res, ok
+    out = (np.empty((4, n)), np.empty(n), np.empty(n), np.zeros(n, dtype=bool))
+
+    def full(cols):                           # full scan for these columns, in place
+        if not cols.size:
+            return cols
+        got = _run(n_nodes, None, cols.size, u[:, cols], p[:, cols])
+        for o, g in zip(out, got):
+            o[..., cols] = g if o.ndim == 2 else (g.ravel() > 0 if o.dtype == bool else g.ravel())
+        return cols[out[3][cols]]
+
+    z = np.vstack([u, p])
+    # 1. anchors (full scan), and the rows of (u, p) that move lambda and vary here
+    anchors = full(_spread(n, _ANCHORS_MIN, ()))
+    if anchors.size:
+        sens = _sens(n_nodes, out[1][anchors], z[:, anchors])
+        wt = np.nan_to_num(np.mean(np.abs(sens), axis=1), nan=0.0, posinf=0.0)
+        # rows whose spread moves lambda (not those that only scale the loads: round-off)
+        rows = np.flatnonzero(wt * np.ptp(z, axis=1) > 1e-8 * np.median(out[1][anchors]))
+        if rows.size > 1:                     # several directions: more anchors
+            more = full(_spread(n, min(max(n // _ANCHOR_EVERY, _ANCHORS_MIN), _ANCHORS_MAX),
+                                anchors))
+            sens = np.hstack([sens, _sens(n_nodes, out[1][more], z[:, more])])
+            anchors = np.concatenate([anchors, more])
+        rest = np.flatnonzero(~out[3])
+        rest = rest[~np.isin(rest, anchors)]
+        if rest.size:
+            _seeded(u, p, z, n_nodes, anchors, out[1][anchors], sens, wt, rows, rest, out)
+    todo = np.flatnonzero(~out[3])
+    if todo.size:                             # unseeded or refused seeds: full scan
+        full(todo)
+    return out
 
 
-def _seeded(u, p, n_nodes, anchors, la, rest, x, lam, res, ok):
+def _spread(n, m, taken):
+    """About ``m`` column indices spread evenly over ``range(n)``, not in ``taken``."""
+    idx = np.unique(np.linspace(0, n - 1, m).round().astype(int))
+    return idx[~np.isin(idx, taken)]
+
+
+def _sens(n_nodes, lam, za):
+    """dlambda/dz at solved columns, shape (nz, n)."""
+    if not lam.size:
+        return np.zeros((za.shape[0], 0))
+    out = _sensitivity(n_nodes).map(lam.size)(lam[None, :], za)
+    return np.asarray(out).reshape(lam.size, -1).T
+
+
+def _nearest(zr, zar, chunk=2048):
+    """Index of the nearest column of ``zar`` for each column of ``zr``."""
+    best = np.empty(zr.shape[1], dtype=int)
+    a2 = np.sum(zar ** 2, axis=0)
+    for s in range(0, zr.shape[1], chunk):
+        blk = zr[:, s:s + chunk]
+        best[s:s + chunk] = np.argmin(a2[None, :] - 2.0 * (blk.T @ zar), axis=1)
+    return best
+
+
+def _seeded(u, p, z, n_nodes, anchors, la, sens, wt, rows, rest, out):
     """Seed the columns ``rest`` from the solved ``anchors`` and trim them (in place)."""
     from .equilibrium import LAMBDA_RANGE, _N_SCAN
-    z = np.vstack([u, p])
     za = z[:, anchors]
-    sens = np.asarray(_sensitivity(n_nodes).map(anchors.size)(la[None, :], za)).reshape(
-        anchors.size, -1).T                                   # (nz, n_anchors)
-    # distance weights: the mean |dlambda/dz| over the anchors, per row
-    wt = np.nan_to_num(np.mean(np.abs(sens), axis=1), nan=0.0, posinf=0.0)
-    rows = np.flatnonzero((wt > 0) & (np.ptp(z, axis=1) > 0))
-    zr = z[rows][:, rest] * wt[rows, None]
-    zar = za[rows] * wt[rows, None]
-    best = np.zeros(rest.size, dtype=int)
-    if rows.size:
-        dist = np.full(rest.size, np.inf)
-        for j in range(anchors.size):
-            d = np.sum((zr - zar[:, j:j + 1]) ** 2, axis=0)
-            closer = d < dist
-            best[closer], dist[closer] = j, d[closer]
-    dz = z[:, rest] - za[:, best]
-    step = np.nan_to_num(np.sum(sens[:, best] * dz, axis=0), nan=0.0, posinf=0.0, neginf=0.0)
-    seed = la[best] + step
+    best = (_nearest(z[rows][:, rest] * wt[rows, None], za[rows] * wt[rows, None])
+            if rows.size else np.zeros(rest.size, dtype=int))
+    step = np.sum(sens[:, best] * (z[:, rest] - za[:, best]), axis=0)
+    seed = la[best] + np.nan_to_num(step, nan=0.0, posinf=0.0, neginf=0.0)
     seed = np.where(seed > 0, seed, la[best])
-    grid = np.geomspace(*LAMBDA_RANGE, _N_SCAN)
-    k_of = np.searchsorted(grid, seed, side="right") - 1
-    for k in np.unique(k_of):
+    k_of = np.searchsorted(np.geomspace(*LAMBDA_RANGE, _N_SCAN), seed, side="right") - 1
+    size = np.abs(seed - la[best]) / la[best]
+    steps = np.select([size < lim for lim, _ in _STEPS_BY_SIZE], [n for _, n in _STEPS_BY_SIZE])
+    for k, n_steps in {(int(a), int(b)) for a, b in zip(k_of, steps)}:
         if not 0 <= k < _N_SCAN - 1:
             continue
-        cols = rest[k_of == k]
-        xs, ls, rs, oks = _run(n_nodes, int(k), cols.size, u[:, cols], p[:, cols],
-                               seed[k_of == k][None, :])
-        x[:, cols], lam[cols], res[cols], ok[cols] = xs, ls.ravel(), rs.ravel(), oks.ravel() > 0
+        sel = (k_of == k) & (steps == n_steps)
+        cols = rest[sel]
+        got = _run(n_nodes, k, cols.size, u[:, cols], p[:, cols], seed[sel][None, :],
+                   n_steps=n_steps)
+        out[0][:, cols] = got[0]
+        out[1][cols], out[2][cols], out[3][cols] = got[1].ravel(), got[2].ravel(), got[3].ravel() > 0

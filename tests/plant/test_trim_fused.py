@@ -168,6 +168,17 @@ def test_batch_failures_raise_what_the_python_procedure_raises():
     new, old = (_outcome(lambda: trim_batch(Pb, *Ub)), _outcome(lambda: _paper_python(Pb, Ub, 12, None)))
     assert type(new) is type(old) is TrimError and str(new) == str(old)
     assert "specimen #250" in str(new)
+    # a large batch where most columns fail in one way or another
+    Pw, Uw, names = _random_cases(400, seed=23, wide=True)
+    new, old = (_outcome(lambda: trim_batch(Pw, *Uw, names=names)),
+                _outcome(lambda: _paper_python(Pw, Uw, 12, names)))
+    assert type(new) is type(old) is TrimError and str(new) == str(old)
+    # ... and its columns that do trim, alone
+    good = np.array([not isinstance(_outcome(lambda: _paper_python(Pw[:, [j]], Uw[:, [j]], 12,
+                                                                   None)), TrimError)
+                     for j in range(Pw.shape[1])])
+    _assert_same_trim(trim_batch(Pw[:, good], *Uw[:, good]), _paper_python(Pw[:, good], Uw[:, good],
+                                                                            12, None))
 
 
 def test_fallback_columns_are_decided_by_the_python_procedure(monkeypatch):
