@@ -22,16 +22,20 @@ the Python procedure instead, which gives its answer or raises its
 
 Batches (:func:`trim_columns`) skip most of the scan.  The Eq. 20 root is
 scale-free: it depends on the inputs and the span (and the effect gains),
-not on the mass, radius, chord or ``f``.  A few *anchor* columns are trimmed
-by the full function; each other column is seeded with the first-order
-prediction from its nearest anchor (the exact implicit derivative
+not on the mass, radius, chord or ``f``.  32 *anchor* columns are trimmed by
+the full function (up to one in 32 columns when several rows of ``(u, p)``
+move lambda); each other column is seeded with the first-order prediction
+from its nearest anchor (the exact implicit derivative
 ``dlambda/d(u, p) = -Y_(u,p) / Y_lambda``, which is 0 for every parameter
-that only scales the loads).  The seeded function for grid interval ``k``
-evaluates the grid only up to ``k + 1`` and accepts the column only when
-every grid value up to ``k`` is negative and the value at ``k + 1`` is not:
-exactly the condition under which the full scan picks interval ``k``; then
-:data:`N_NEWTON_SEEDED` Newton steps start from the seed.  A column that
-fails this is trimmed by the full function.
+that only scales the loads, so those rows play no part in "nearest").  The
+seeded function for grid interval ``k`` evaluates the grid only up to
+``k + 1`` and accepts the column only when every grid value up to ``k`` is
+negative and the value at ``k + 1`` is not: exactly the condition under
+which the full scan picks interval ``k``; then 3 to 5 of the same Newton
+steps (by the size of the seed's step from its anchor) run from the seed
+inside that interval, and ``tan(theta)`` is the model's value at the last
+iterate (within the 1e-13 stopping test of the root).  A column that fails
+any check is trimmed by the full function, and after that by Python.
 """
 
 from __future__ import annotations
