@@ -53,7 +53,7 @@ except ImportError:                    # pragma: no cover - Windows
     fcntl = None
 
 __all__ = ["CacheRefused", "CompilerError", "cache_dir", "compiler_command", "artefact_key", "compile_source",
-           "generate_source", "CACHE_ENV"]
+           "compile_functions", "generate_source", "CACHE_ENV"]
 
 #: Environment variable naming the cache folder explicitly.
 CACHE_ENV = "SAMARA_CTRL_CACHE"
@@ -293,6 +293,42 @@ def compile_source(name: str, source: str, fallback: ca.Function, cflags: str = 
     casadi.Function
         The external, or ``fallback`` (with one warning line saying why).
     """
+    return _compile(name, source, {name: fallback}, cflags, what)[name]
+
+
+def compile_functions(stem: str, source: str, fallbacks: dict, cflags: str = "-O1",
+                      what: str = "compiled functions") -> dict:
+    """Several functions of one compiled ``source``, from one verified library.
+
+    The same cache, key, verification and build as :func:`compile_source`;
+    the library is loaded once and every function named in ``fallbacks`` is
+    taken from it.
+
+    Parameters
+    ----------
+    stem : str
+        File-name stem of the artefact (the key is appended).
+    source : str
+        Generated C source (:func:`generate_source`) defining every function
+        named in ``fallbacks``.
+    fallbacks : dict
+        ``{name: casadi.Function}``: the interpreted function for each name,
+        returned (all of them) when nothing can be compiled or loaded.
+    cflags : str
+        Compiler flags (split as a shell command line).
+    what : str
+        Description used in warnings.
+
+    Returns
+    -------
+    dict
+        ``{name: casadi.Function}``: the externals (all from the one
+        library), or the fallbacks (with one warning line saying why).
+    """
+    return dict(_compile(stem, source, dict(fallbacks), cflags, what))
+
+
+def _compile(stem: str, source: str, fallbacks: dict, cflags: str, what: str) -> dict:
     flags = _cflags(cflags)
     try:
         cc = compiler_command()
@@ -300,12 +336,13 @@ def compile_source(name: str, source: str, fallback: ca.Function, cflags: str = 
         d = cache_dir()
     except OSError as exc:
         warnings.warn(f"not compiling the {what}: {exc}; using CasADi's virtual machine "
-                      "instead (same numbers, slower)", RuntimeWarning, stacklevel=3)
-        return fallback
-    memo = (key, str(d))
+                      "instead (same numbers, slower)", RuntimeWarning, stacklevel=4)
+        return fallbacks
+    names = tuple(fallbacks)
+    memo = (key, str(d), names)
     if memo in _LOADED:
         return _LOADED[memo]
-    stem = f"{name}_{key[:32]}"
+    stem = f"{stem}_{key[:32]}"
     lib, rec = d / f"{stem}.so", d / f"{stem}.json"
     try:
         bad = _verify(lib, rec, key)
@@ -315,18 +352,19 @@ def compile_source(name: str, source: str, fallback: ca.Function, cflags: str = 
                 if bad is not None:
                     if bad != "missing":
                         warnings.warn(f"compiled-code cache: {str(lib)!r} failed verification "
-                                      f"({bad}); rebuilding it", RuntimeWarning, stacklevel=3)
+                                      f"({bad}); rebuilding it", RuntimeWarning, stacklevel=4)
                     _build(d, stem, source, cc, flags, lib, rec, key)
                     bad = _verify(lib, rec, key)
                     if bad is not None:
                         raise CompilerError(f"the fresh build failed verification ({bad})")
-        ext = ca.external(name, str(lib))
+        library = ca.Importer(str(lib), "dll")      # loaded once, after the check
+        loaded = {n: ca.external(n, library) for n in names}
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         where = f" ({exc.filename})" if isinstance(exc, OSError) and exc.filename else ""
         warnings.warn(f"could not compile the {what} with {shlex.join(cc)!r}: "
                       f"{reason}{where}; using CasADi's virtual machine instead (same numbers, "
-                      "slower)".replace("\n", " "), RuntimeWarning, stacklevel=3)
-        return fallback
-    _LOADED[memo] = ext
-    return ext
+                      "slower)".replace("\n", " "), RuntimeWarning, stacklevel=4)
+        return fallbacks
+    _LOADED[memo] = loaded
+    return loaded

@@ -15,20 +15,25 @@ place ``ca.integrator`` is called), in three shapes:
     zero-order-hold commands and a wind ramped linearly across the interval
     (used by the sampled-data closed loop).
 
-The integrator runs the compiled right-hand side of the one model
-definition in C (BDF with Newton iterations on the exact AD Jacobian), so a
-3 s transient from rest costs milliseconds.  :func:`simulate` returns a
-python-control :class:`~control.TimeResponseData` with named states, inputs
-and outputs.
+CVODES runs the one model's right-hand side (BDF, Newton iterations on the
+exact AD Jacobian).  For :func:`integrator` and :func:`simulate` the
+functions CVODES calls and the output map are C compiled once per model and
+machine into the verified cache of :mod:`samara_ctrl.controllers.codegen`
+(:func:`model_library`; what CasADi's ``jit`` option compiles, but not
+rebuilt by every process): the interpreted numbers bit for bit, a 3 s
+transient from rest in about 3 ms.  Without a compiler or a private cache
+folder the interpreted functions run (one warning; same numbers, slower).
+:func:`simulate` returns a python-control :class:`~control.TimeResponseData`
+with named signals; :func:`simulate_arrays` the arrays, without python-control.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import casadi as ca
-import control as ct
 import numpy as np
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, get_model
@@ -37,15 +42,20 @@ from .specimens import as_params
 from samara_ctrl._checks import real
 from samara_ctrl.errors import InputError, SolverError
 
-__all__ = ["SimulationError", "simulate", "integrator", "sensitivity_integrator",
-           "zoh_integrator", "cvodes", "default_points"]
+__all__ = ["SimulationError", "simulate", "simulate_arrays", "SimulationArrays", "integrator",
+           "model_library", "sensitivity_integrator", "zoh_integrator", "cvodes", "default_points"]
+
+#: Compiler flags of the compiled simulation library (:func:`model_library`).
+SIM_CFLAGS = "-O1"
+#: Columns per call of its output map (a grid is padded to a multiple of them).
+H_BLOCK = 256
 
 
 class SimulationError(SolverError):
     """The integration failed or left the model's domain (the message says where)."""
 
 
-def cvodes(name: str, dae: dict, grid, *, t0: float = 0.0, rtol: float = 1e-8,
+def cvodes(name: str, dae, grid, *, t0: float = 0.0, rtol: float = 1e-8,
            atol: float = 1e-10, max_num_steps: int = 200000) -> ca.Function:
     """Build a CasADi CVODES integrator (the one place it is constructed).
 
@@ -53,9 +63,11 @@ def cvodes(name: str, dae: dict, grid, *, t0: float = 0.0, rtol: float = 1e-8,
     ----------
     name : str
         Name of the CasADi function.
-    dae : dict
+    dae : dict or casadi.Function
         ``{"x": states, "p": parameters, "ode": rhs}`` (SX), optionally
-        ``"t"`` for a time-dependent right-hand side.
+        ``"t"`` for a time-dependent right-hand side; or a DAE function of
+        CasADi's integrator signature (the compiled ``dae`` of
+        :func:`model_library`: CVODES takes ``daeF``, ``jacF`` from its library).
     grid : sequence of float
         Output times after ``t0`` (s).
     t0 : float, optional
@@ -75,34 +87,121 @@ def cvodes(name: str, dae: dict, grid, *, t0: float = 0.0, rtol: float = 1e-8,
 
 
 def _model_ode(n_nodes, with_position):
-    model = get_model(n_nodes, with_position)
-    nu = len(INPUTS)
-    x = ca.SX.sym("x", model.nx)
-    up = ca.SX.sym("up", nu + model.f.size1_in(2))
+    model, nu = get_model(n_nodes, with_position), len(INPUTS)
+    x, up = ca.SX.sym("x", model.nx), ca.SX.sym("up", nu + model.f.size1_in(2))
     return model, x, up, model.f(x, up[:nu], up[nu:])
+
+
+def model_library(n_nodes: int = DEFAULT_NODES, with_position: bool = False,
+                  compiled: bool = True):
+    """The functions the simulation integrators call, compiled once per model and machine.
+
+    Parameters
+    ----------
+    n_nodes : int, optional
+        Quadrature node count.
+    with_position : bool, optional
+        Include the ``phi`` and ``z`` states.
+    compiled : bool, optional
+        False: the interpreted (SX) functions, without looking for a
+        compiler.
+
+    Returns
+    -------
+    tuple
+        ``(dae, h_block)``: CVODES's DAE function of the model (parameters
+        ``[u; p]``) and the output map ``h_block(X, u, p) -> Y`` over
+        :data:`H_BLOCK` columns (None on the interpreted path).
+
+    Notes
+    -----
+    CVODES evaluates ``daeF`` (the right-hand side) and ``jacF`` (its
+    Jacobian by the states) that CasADi derives from ``dae``.  They are
+    taken from a probe integrator, generated as C in one library with
+    ``dae`` and ``h_block``, compiled with :data:`SIM_CFLAGS` and loaded
+    through the verified cache of :mod:`samara_ctrl.controllers.codegen`.
+    An integrator built on the compiled ``dae`` finds ``daeF`` and ``jacF``
+    in the same library (CasADi's ``External`` factory): the same
+    arithmetic, in C.  The library depends on neither the grid nor the
+    tolerances; it is not differentiable (the sensitivity integrators stay
+    interpreted).
+    """
+    return _library(int(n_nodes), bool(with_position), bool(compiled))
+
+
+@functools.lru_cache(maxsize=16)
+def _library(n_nodes: int, with_position: bool, compiled: bool):
+    model, x, up, ode = _model_ode(n_nodes, with_position)
+    probe = cvodes("samara_cvodes", {"x": x, "p": up, "ode": ode}, [1.0])
+    funcs = {name: probe.get_function(name) for name in probe.get_function()}
+    if not compiled:
+        return funcs["dae"], None
+    from samara_ctrl.controllers import codegen
+
+    h_block = model.h.map("samara_h_block", "serial", H_BLOCK, [1, 2], [])
+    stem = f"samara_sim_{n_nodes}{'_pos' if with_position else ''}"
+    source = codegen.generate_source([*funcs.values(), h_block], stem)
+    lib = codegen.compile_functions(stem, source, {"dae": funcs["dae"], "samara_h_block": h_block},
+                                    SIM_CFLAGS, what="simulation model")
+    compiled = lib["dae"] is not funcs["dae"]         # else the fallback: nothing compiled
+    return lib["dae"], (lib["samara_h_block"] if compiled else None)
+
+
+def _pieces(grid: np.ndarray, n_nodes: int, with_position: bool, rtol: float, atol: float,
+            compiled: bool):
+    """``(F, H, rows)``: CVODES over ``grid[1:]`` and the output map ``H(X, u, p)`` over
+    ``rows >= grid.size`` columns (whole compiled blocks; the extra columns are padding)."""
+    dae, h_block = model_library(n_nodes, with_position, compiled)
+    n = int(grid.size)
+    F = cvodes("samara_cvodes", dae, grid[1:], t0=grid[0], rtol=rtol, atol=atol)
+    if h_block is None:
+        return F, get_model(n_nodes, with_position).h.map("h_map", "serial", n, [1, 2], []), n
+    k = -(-n // H_BLOCK)
+    return F, h_block.map("samara_h_blocks", "serial", k, [1, 2], []), k * H_BLOCK
 
 
 @functools.lru_cache(maxsize=64)
 def integrator(grid: tuple, *, n_nodes: int = DEFAULT_NODES, with_position: bool = False,
-               rtol: float = 1e-8, atol: float = 1e-10) -> ca.Function:
+               rtol: float = 1e-8, atol: float = 1e-10, compiled: bool = True) -> ca.Function:
     """Cached CVODES simulation function of the model over the output ``grid`` (s).
 
-    Returns a CasADi function ``S(x0, up) -> (X, Y)`` with ``up = [u; p]``
-    (constant inputs, then the parameter vector); ``X`` and ``Y`` hold the
-    states and outputs at every grid time (first column at ``grid[0]``).
-    The integrator (BDF with Newton iterations on the exact AD Jacobian) and
-    the output map run in one CasADi call, with no Python in the loop.
+    Parameters
+    ----------
+    grid : tuple of float
+        Output times (s), increasing; the first is the initial time.
+    n_nodes : int, optional
+        Quadrature node count.
+    with_position : bool, optional
+        Include the ``phi`` and ``z`` states.
+    rtol, atol : float, optional
+        CVODES tolerances (default 1e-8, 1e-10).
+    compiled : bool, optional
+        Use the compiled functions of :func:`model_library` (default).
+        False: the interpreted ones (same numbers, slower).
+
+    Returns
+    -------
+    casadi.Function
+        ``S(x0, up) -> (X, Y)`` with ``up = [u; p]`` (constant inputs, then
+        the parameter vector); ``X`` and ``Y`` hold the states and outputs
+        at every grid time (first column at ``grid[0]``), from one CasADi
+        call with no Python in the loop.
     """
-    model, x, up, ode = _model_ode(n_nodes, with_position)
-    nu = len(INPUTS)
-    F = cvodes("samara_cvodes", {"x": x, "p": up, "ode": ode}, grid[1:], t0=grid[0],
-               rtol=rtol, atol=atol)
-    x0 = ca.MX.sym("x0", model.nx)
-    upm = ca.MX.sym("up", up.numel())
-    n = len(grid)
+    grid = np.asarray(grid, dtype=float)
+    F, H, rows = _pieces(grid, n_nodes, with_position, rtol, atol, compiled)
+    nx, nu, n = F.size1_in(0), len(INPUTS), int(grid.size)
+    x0, upm = ca.MX.sym("x0", nx), ca.MX.sym("up", F.size1_in(F.index_in("p")))
     X = ca.horzcat(x0, F(x0=x0, p=upm)["xf"])
-    Y = model.h.map(n)(X, ca.repmat(upm[:nu], 1, n), ca.repmat(upm[nu:], 1, n))
+    Y = H(ca.horzcat(X, ca.repmat(x0, 1, rows - n)), upm[:nu], upm[nu:])[:, :n]
     return ca.Function("samara_sim", [x0, upm], [X, Y], ["x0", "up"], ["X", "Y"])
+
+
+@functools.lru_cache(maxsize=64)
+def _grid_pieces(key: tuple, n_nodes: int, with_position: bool, rtol: float, atol: float,
+                 compiled: bool):
+    """:func:`_pieces` keyed ``("linspace", t_end, n)`` or ``("times", bytes, None)``."""
+    grid = np.linspace(0.0, key[1], key[2]) if key[0] == "linspace" else np.frombuffer(key[1])
+    return _pieces(grid, n_nodes, with_position, rtol, atol, compiled)
 
 
 #: Names of the entries of ``up = [u; p]``, the integrators' parameter vector.
@@ -210,11 +309,7 @@ def zoh_integrator(f: ca.Function, dt: float, substeps: int, rtol: float = 1e-8,
         linearly from ``w0`` at the start to ``w1`` at the end of the
         interval; the commands are held.
     """
-    nx = f.size1_in(0)
-    npar = f.size1_in(2)
-    x = ca.SX.sym("x", nx)
-    q = ca.SX.sym("q", 4 + npar)
-    t = ca.SX.sym("t")
+    x, q, t = ca.SX.sym("x", f.size1_in(0)), ca.SX.sym("q", 4 + f.size1_in(2)), ca.SX.sym("t")
     w = q[2] + (q[3] - q[2]) * t / dt
     ode = f(x, ca.vertcat(q[0], q[1], w), q[4:])
     grid = [dt * (k + 1) / substeps for k in range(substeps)]
@@ -250,10 +345,51 @@ def _check_vec(name, val, n):
     return arr
 
 
+@dataclass(frozen=True)
+class SimulationArrays:
+    """A transient as plain arrays (:func:`simulate_arrays`), with the signal names.
+
+    Attributes
+    ----------
+    time, states, outputs, inputs : numpy.ndarray
+        Output times (s), ``(N,)``; ``(nx, N)``, ``(ny, N)`` and ``(3, N)``.
+    state_labels, output_labels, input_labels : tuple of str
+        Signal names.
+    params : SamaraParams
+        The specimen.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    outputs: np.ndarray
+    inputs: np.ndarray
+    state_labels: tuple
+    output_labels: tuple
+    input_labels: tuple
+    params: SamaraParams
+
+    def response(self):
+        """The same transient as a python-control ``TimeResponseData``.
+
+        Returns
+        -------
+        control.TimeResponseData
+        """
+        import control as ct
+
+        p = self.params
+        return ct.TimeResponseData(
+            self.time, self.outputs, self.states, self.inputs,
+            output_labels=list(self.output_labels), state_labels=list(self.state_labels),
+            input_labels=list(self.input_labels), sysname=p.name, params=p.params_dict(),
+            title=f"Samara {p.name} transient")
+
+
 def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 0.0,
              cd0: float | None = None, w: float = 0.0, n_points: int | None = None,
              t_eval=None, rtol: float = 1e-8, atol: float = 1e-10,
-             with_position: bool = False, n_nodes: int = DEFAULT_NODES) -> ct.TimeResponseData:
+             with_position: bool = False, n_nodes: int = DEFAULT_NODES,
+             compiled: bool = True):
     """Simulate the samara with constant inputs.
 
     Parameters
@@ -282,6 +418,10 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
         Add the yaw angle ``phi`` (rad) and altitude ``z`` (m) as states.
     n_nodes : int, optional
         Quadrature node count.
+    compiled : bool, optional
+        Run the compiled model functions (default; see
+        :func:`model_library`).  False: CasADi's virtual machine, the
+        fallback without a compiler (same numbers, slower).
 
     Returns
     -------
@@ -302,46 +442,76 @@ def simulate(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 
     >>> resp.states.shape
     (4, 1001)
     """
+    return simulate_arrays(params, t_end, x0, psi=psi, cd0=cd0, w=w, n_points=n_points,
+                           t_eval=t_eval, rtol=rtol, atol=atol, with_position=with_position,
+                           n_nodes=n_nodes, compiled=compiled).response()
+
+
+def simulate_arrays(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: float = 0.0,
+                    cd0: float | None = None, w: float = 0.0, n_points: int | None = None,
+                    t_eval=None, rtol: float = 1e-8, atol: float = 1e-10,
+                    with_position: bool = False, n_nodes: int = DEFAULT_NODES,
+                    compiled: bool = True) -> SimulationArrays:
+    """:func:`simulate` without python-control: the same numbers (and errors) as arrays.
+
+    Parameters
+    ----------
+    params, t_end, x0, psi, cd0, w, n_points, t_eval, rtol, atol, with_position, n_nodes, compiled
+        As :func:`simulate`.
+
+    Returns
+    -------
+    SimulationArrays
+    """
     params = as_params(params)
     model = get_model(n_nodes, with_position)
     if t_eval is not None:
-        t = np.asarray(t_eval, dtype=float).ravel()
+        t = np.array(t_eval, dtype=float).ravel()
         if t.size < 2 or t[0] != 0.0 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
             raise InputError("t_eval must be finite, strictly increasing, start at 0 and have "
                              ">= 2 times")
+        key = ("times", t.tobytes(), None)
     else:
         t_end = real("t_end", t_end, gt=0, unit="s", what="simulate")
-        if n_points is None:
-            n = default_points(t_end)
-        else:
-            n = int(real("n_points", n_points, ge=2, integer=True, what="simulate"))
+        n = default_points(t_end) if n_points is None else int(
+            real("n_points", n_points, ge=2, integer=True, what="simulate"))
         t = np.linspace(0.0, float(t_end), n)
+        key = ("linspace", float(t_end), n)
     x0 = np.zeros(model.nx) if x0 is None else _check_vec("x0", x0, model.nx)
     if abs(x0[0]) >= math.pi / 2:
         raise InputError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")
     cd0 = params.cd0_input(cd0)
     u = _check_vec("inputs (psi, cd0, w)", [psi, cd0, w], 3)
-    F = integrator(tuple(float(v) for v in t), n_nodes=n_nodes, with_position=with_position,
-                   rtol=rtol, atol=atol)
+    F, H, rows = _grid_pieces(key, n_nodes, with_position, float(rtol), float(atol),
+                              bool(compiled))
+    up, n = np.concatenate([u, params.vector()]), t.size
+    # nonzeros straight into the arrays (column-major: row k is time k), no DM; the rows
+    # past n are the padding of the output map's last block
+    X, Y = np.empty((rows, model.nx)), np.empty((rows, H.size1_out(0)))
+    X[0] = X[n:] = x0
     try:
-        X, Y = F(x0, np.concatenate([u, params.vector()]))
+        fb, run = F.buffer()              # CVODES checks its options here
+        fb.set_arg(0, memoryview(X[0]))
+        fb.set_arg(F.index_in("p"), memoryview(up))
+        fb.set_res(0, memoryview(X[1:n]))
+        run()
     except RuntimeError as exc:
         raise SimulationError(
-            f"CVODES failed for specimen {params.name!r} from x0={list(np.round(x0, 6))} with "
+            f"CVODES failed for specimen {params.name!r} from x0={np.round(x0, 6).tolist()} with "
             f"inputs psi={psi:.4g} rad, cd0={cd0:.4g}, w={w:.4g} m/s: "
             f"{str(exc).splitlines()[-1] if str(exc) else exc}") from None
-    xs, ys = np.asarray(X), np.asarray(Y)
-    if not np.all(np.isfinite(xs)):
-        k = int(np.argmax(~np.all(np.isfinite(xs), axis=0)))
+    if not np.isfinite(X).all():
+        k = int(np.argmin(np.isfinite(X).all(axis=1)))
         raise SimulationError(f"state of {params.name!r} became non-finite at t={t[k]:.4g} s")
-    if np.any(np.abs(xs[0]) >= math.pi / 2):
-        k = int(np.argmax(np.abs(xs[0]) >= math.pi / 2))
+    if np.any(np.abs(X[:, 0]) >= math.pi / 2):
+        k = int(np.argmax(np.abs(X[:, 0]) >= math.pi / 2))
         raise SimulationError(
             f"pitch of {params.name!r} reached |theta| >= 90 deg at t={t[k]:.4g} s, where the "
             f"model's Euler angles are singular")
-    us = np.repeat(u[:, None], t.size, axis=1)
-    return ct.TimeResponseData(
-        t, ys, xs, us,
-        output_labels=list(model.outputs), state_labels=list(model.states),
-        input_labels=list(INPUTS), sysname=params.name, params=params.params_dict(),
-        title=f"Samara {params.name} transient")
+    hb, run = H.buffer()                  # the outputs, from the checked states
+    for i, a in enumerate((X, up[:len(INPUTS)], up[len(INPUTS):])):
+        hb.set_arg(i, memoryview(a))
+    hb.set_res(0, memoryview(Y))
+    run()
+    return SimulationArrays(t, X[:n].T, Y[:n].T, np.repeat(u[:, None], n, axis=1),
+                            tuple(model.states), tuple(model.outputs), tuple(INPUTS), params)
