@@ -144,6 +144,13 @@ class Effect(Tunable):
         Physical range of a parameter-kind effect, checked when a specimen
         is built: ``("gt", a)`` (> a) or ``("ge", a)`` (>= a); None: any
         finite value.
+    sense : str or None
+        The physical sense of the effect, checked before discovery names it:
+        ``"adds_lift"`` (a LEV adds lift) means the blade's out-of-plane
+        aerodynamic force at the fitted trim must not be significantly
+        smaller with the fitted values of the candidate's ``adds_lift``
+        entries than with them neutral (a LEV gain below 1 is a lift
+        *loss*, such as tip loss, not a LEV); None: any value in :attr:`valid`.
     """
 
     name: str = ""
@@ -156,6 +163,7 @@ class Effect(Tunable):
     family: str = ""
     channel: str | None = None
     valid: tuple | None = None
+    sense: str | None = None
 
     def __post_init__(self):
         if not self.family:
@@ -229,11 +237,11 @@ EFFECTS = {
         Effect(symbol="k_lev", lower=0.2, upper=4.0, scale=0.2, name="lev_lift",
                neutral=1.0, description="leading-edge-vortex gain on C_L (lift and induced drag)",
                size_unit="k_lev, LEV lift gain (-)", default_size=1.25, family="lev",
-               valid=("gt", 0.0)),
+               valid=("gt", 0.0), sense="adds_lift"),
         Effect(symbol="k_levl", lower=0.2, upper=4.0, scale=0.2, name="lev_lift_only",
                neutral=1.0, description="leading-edge-vortex gain on the lift terms only",
                size_unit="k_levl, LEV gain on lift only (-)", default_size=1.25, family="lev",
-               valid=("gt", 0.0)),
+               valid=("gt", 0.0), sense="adds_lift"),
         Effect(symbol="k_levd", lower=0.0, upper=10.0, scale=0.2, name="lev_drag",
                neutral=1.0, description="gain on the induced drag C_L sin(alpha) only",
                size_unit="k_levd, induced-drag gain (-)", default_size=1.5, family="lev",
@@ -241,7 +249,8 @@ EFFECTS = {
         Effect(symbol="k_lspan", lower=-0.95, upper=10.0, scale=0.2, name="lev_span",
                neutral=0.0, description="spanwise LEV: C_L times 1 + s (1 - r/R), stronger "
                "inboard", size_unit="s, inboard LEV slope (-)", default_size=0.5,
-               family="lev", valid=("gt", -1.0)),
+               family="lev", valid=("gt", -1.0),
+               sense="adds_lift"),
         Effect(symbol="psi0", lower=-0.4, upper=0.4, scale=0.02, unit="rad",
                name="roll_offset", description="roll/feathering offset added to psi",
                size_unit="psi0, roll offset (rad)", default_size=math.radians(1.5)),
@@ -273,6 +282,8 @@ EFFECTS = {
                size_unit="bias (m/s)", default_size=0.1, family="sensor_bias", channel="v0"),
     )
 }
+#: What each :attr:`Effect.sense` asks, in words.
+SENSES = {"adds_lift": "a LEV adds lift (a gain below 1 is a lift loss, such as tip loss)"}
 #: Effect names (without ``"none"``).
 EFFECT_NAMES = tuple(EFFECTS)
 #: Family -> the names of its forms, in registry order.

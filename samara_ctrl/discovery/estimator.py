@@ -23,6 +23,7 @@ from .noise import is_white
 from .selection import (SELECTION_RULE, at_bound_caution, compare_to_baseline, select,
                         select_added)
 from .structure import equivalence_words
+from .physical import sense_check, sense_judgement
 from .forward import SCREEN_KEEP, SCREEN_MIN_DROP, copy_twins, screened
 from .threads import single_blas_thread
 from . import followup
@@ -253,7 +254,7 @@ class Discovery:
         copy_twins(self._twin_map, fits, scores)
         compare_to_baseline(scores)
         sel, self.noise_model_ = self._noise(prob, fits, scores, select)
-        adequacy = self._adequacy(prob, sel.effect)
+        adequacy = self._adequacy(prob, sel.effect, fits)
         self.path_ = [{"model": sel.effect, "adequate": adequacy["adequate"]}]
         # forward selection: add effects while the model is not adequate (flights)
         while (prob.kind == "transient" and not adequacy["adequate"] and sel.effect != "none"
@@ -274,10 +275,15 @@ class Discovery:
                 self.path_[-1]["next"] = new.verdict
                 break
             sel, self.noise_model_ = new, model
-            adequacy = self._adequacy(prob, sel.effect)
+            adequacy = self._adequacy(prob, sel.effect, fits)
             self.path_.append({"model": sel.effect, "adequate": adequacy["adequate"]})
         self.adequacy_ = adequacy
         j = judge(sel, self.adequacy_, scores)
+        self.localisation_ = prob.localise(fits["none"])
+        off = sense_check(prob, fits[sel.effect], sel.effect) if sel.effect != "none" else []
+        if off:       # fits only against its physics (a LEV gain < 1): not named
+            j = sense_judgement(j, sel.effect, fits[sel.effect], off, self.localisation_)
+        self.adequacy_["unphysical"] = off
         self.problem_, self.selected_, self.hypothesis_ = prob, sel.effect, j["hypothesis"]
         self.effect_ = j["effect"]
         self.effects_ = [e.name for e in candidate_effects(self.effect_)]
@@ -296,7 +302,6 @@ class Discovery:
         self.holdout_ = prob.holdout
         self.noise_floor_ = prob.noise_floor(self.final_)
         self.truth_gap_ = prob.truth_gap(scores, self.effect_)
-        self.localisation_ = prob.localise(fits["none"])
         self.params_ = prob.augmented(self.final_)
         self.inputs_ = {e.symbol: self.final_.parameters.get(e.symbol, e.neutral)
                         for e in EFFECTS.values() if e.kind == "input"}
@@ -304,9 +309,9 @@ class Discovery:
         if prob.kind == "steady":
             self.heldout_relative_errors_ = prob.heldout_relative
 
-    def _adequacy(self, prob, name):
+    def _adequacy(self, prob, name, fits):
         if prob.kind == "transient":
-            return transient_adequacy(prob, name, self.noise_model_)
+            return transient_adequacy(prob, name, self.noise_model_, fit=fits[name])
         return steady_adequacy(prob, name)
 
     def _noise(self, prob, fits, scores, choose):
