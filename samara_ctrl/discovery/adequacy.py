@@ -95,7 +95,49 @@ def ljung_box(segments, lags: int = ADEQUACY_RULE["lags"]) -> tuple:
     return float(q), float(chi2_dist.sf(q, lags)), float(r[0])
 
 
-def transient_adequacy(prob, name: str, model: dict, rule: dict = ADEQUACY_RULE) -> dict:
+def _heldout_whitened(prob, name, fit, model):
+    """Per flight ``{channel: u}`` whitened held-out residuals, and columns projected out.
+
+    With the all-data fit's design (flights held out whole, the same samples
+    trained on and tested), each held-out flight's whitened residual is
+    projected off the whitened directions its predictions move along with
+    the fitted global values (and its own initial states, refitted on it):
+    an estimate from the other flights is off by its sampling error, which
+    shows as a smooth, correlated residual that is not structure (AR(1)
+    noise with rho near 1 makes that error several times the white-noise
+    standard error).  Without a design nothing is projected.
+    """
+    D = getattr(fit, "design", None)
+    same = D is not None and all(np.array_equal(a, b) for a, b in zip(prob.train, prob.test))
+    out, start = [], 0
+    for k, (rr, fd, m) in enumerate(zip(prob.predictions[name], prob.data, prob.test)):
+        chans = [c for c in fd.channels if c in rr]
+        us = {c: whiten(rr[c], fd.sigma[c], model[c]["rho"])[m] for c in chans}
+        p = 0
+        if same and D["rows"][k] == sum(u.size for u in us.values()):
+            Jk = D["J"][start:start + D["rows"][k]]
+            cols = [j for j in range(Jk.shape[1]) if j < D["ng"] or np.any(Jk[:, j] != 0.0)]
+            off, blocks = 0, []
+            for c in chans:
+                nc, s2, rho = us[c].size, fd.sigma[c], model[c]["rho"]
+                blocks.append(np.column_stack([whiten(Jk[off:off + nc, j] * s2, s2, rho)
+                                               for j in cols]))
+                off += nc
+            G = np.vstack(blocks)
+            u = np.concatenate([us[c] for c in chans])
+            coef, _, p, _ = np.linalg.lstsq(G, u, rcond=1e-10)
+            u = u - G @ coef
+            off = 0
+            for c in chans:
+                us[c], off = u[off:off + us[c].size], off + us[c].size
+        if D is not None:
+            start += D["rows"][k]
+        out.append((us, int(p), sum(u.size for u in us.values())))
+    return out
+
+
+def transient_adequacy(prob, name: str, model: dict, rule: dict = ADEQUACY_RULE,
+                       fit=None) -> dict:
     """The adequacy test of ``name``'s held-out residual on flights.
 
     Parameters
@@ -108,33 +150,39 @@ def transient_adequacy(prob, name: str, model: dict, rule: dict = ADEQUACY_RULE)
         The noise model (:func:`~samara_ctrl.discovery.noise.ar1_noise_model`).
     rule : dict, optional
         Default :data:`ADEQUACY_RULE`.
+    fit : FitResult, optional
+        ``name``'s all-data fit: with its design, each held-out flight's
+        residual is projected off the directions of the fitted values (their
+        sampling error is not structure) and chi2/N counts the freedoms
+        lost (``projected`` in the result gives the number per flight).
 
     Returns
     -------
     dict
         ``judged``, ``adequate``, ``chi2_per_n``, ``threshold``, ``n``,
-        ``level`` and per channel ``chi2_per_n``, ``threshold``,
-        ``ljung_box_q``, ``p_value``, ``lag1``, ``white``, ``adequate`` and
-        ``phases`` (``chi2_per_n``, ``lag1``, ``z``).
+        ``level``, ``projected`` and per channel ``chi2_per_n``,
+        ``threshold``, ``ljung_box_q``, ``p_value``, ``lag1``, ``white``,
+        ``adequate`` and ``phases`` (``chi2_per_n``, ``lag1``, ``z``).
     """
     from .transient import PHASES
+    white = _heldout_whitened(prob, name, fit, model)
     per = {}
-    for rr, fd, m in zip(prob.predictions[name], prob.data, prob.test):
+    for (us, p, nk), fd, m in zip(white, prob.data, prob.test):
         tt = (fd.t - fd.t[0])[m]
-        for c, r in rr.items():
-            per.setdefault(c, []).append((whiten(r, fd.sigma[c], model[c]["rho"])[m], tt,
-                                          fd.t.size - 2))
+        keep = 1.0 - p / max(nk, 1)               # expected share of chi2 left per sample
+        for c, u in us.items():
+            per.setdefault(c, []).append((u, tt, fd.t.size - 2, keep))
     lvl = rule["level"] / max(len(per), 1)
     channels = {}
     for c, segs in per.items():
-        us = [u for u, _, _ in segs]
-        n = sum(u.size for u in us)
+        us = [u for u, _, _, _ in segs]
+        n = sum(u.size * kp for u, _, _, kp in segs)
         x = sum(float(u @ u) for u in us) / n
-        thr = chi2_threshold(n, sum(s for _, _, s in segs), lvl)
+        thr = chi2_threshold(int(round(n)), sum(s for _, _, s, _ in segs), lvl)
         q, p, lag1 = ljung_box(us, rule["lags"])
         phases = {}
         for label, a, b in PHASES:
-            ps = [u[(tt >= a) & (tt < b)] for u, tt, _ in segs]
+            ps = [u[(tt >= a) & (tt < b)] for u, tt, _, _ in segs]
             npz = sum(u.size for u in ps)
             if npz > 2:
                 r1 = _acf(ps, 1)
@@ -143,15 +191,19 @@ def transient_adequacy(prob, name: str, model: dict, rule: dict = ADEQUACY_RULE)
         channels[c] = {"chi2_per_n": x, "threshold": thr, "ljung_box_q": q, "p_value": p,
                        "lag1": lag1, "white": p > lvl, "adequate": x <= thr and p > lvl,
                        "phases": phases}
-    n_all = sum(u.size for segs in per.values() for u, _, _ in segs)
-    x_all = sum(ch["chi2_per_n"] * sum(u.size for u, _, _ in per[c])
-                for c, ch in channels.items()) / n_all
-    thr_all = chi2_threshold(n_all, sum(s for segs in per.values() for _, _, s in segs),
-                             rule["level"])
+    n_all = sum(u.size * kp for segs in per.values() for u, _, _, kp in segs)
+    x_all = sum(float(u @ u) for segs in per.values() for u, _, _, _ in segs) / n_all
+    thr_all = chi2_threshold(int(round(n_all)), sum(s for segs in per.values()
+                                                    for _, _, s, _ in segs), rule["level"])
+    projected = [p for _, p, _ in white]
     return {"judged": True, "model": name, "adequate": x_all <= thr_all and
             all(ch["adequate"] for ch in channels.values()), "chi2_per_n": x_all,
-            "threshold": thr_all, "n": n_all, "level": rule["level"],
-            "test": "held-out residual, prewhitened with the noise model: chi2/N against the "
+            "threshold": thr_all, "n": int(round(n_all)), "level": rule["level"],
+            "projected": projected,
+            "test": "held-out residual, prewhitened with the noise model"
+                    + (", each flight's projected off the directions of the fitted values "
+                       "(their sampling error is not structure)" if any(projected) else "")
+                    + ": chi2/N against the "
                     f"{100 * (1 - rule['level']):.0f} % point of chi2_N/N (widened for the "
                     f"estimated noise level); Ljung-Box over {rule['lags']} lags per channel "
                     f"(channel tests at level {rule['level']:g}/{len(per)})",
