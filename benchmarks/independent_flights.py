@@ -895,6 +895,9 @@ _PLAN = [
     ("massroll", [(0.15, math.radians(0.8)), (0.3, math.radians(1.5)),
                   (0.2, math.radians(0.5)), (0.3, math.radians(1.0))], 2),
 ]
+#: Cases appended after the AR(1) ones (see :func:`benchmark_cases`).
+_PLAN_LATER = [("roll_offset", math.radians(3.0)),
+               ("massroll", (0.15, math.radians(3.0))), ("massroll", (0.3, math.radians(4.0)))]
 _NOISES = (0.01, 0.02, 0.03)
 _RHOS = (0.8, 0.9, 0.95)
 
@@ -903,7 +906,8 @@ def benchmark_cases(seed: int = 0) -> list:
     """The benchmark's case list (>= 150 cases; deterministic in ``seed``).
 
     Each case: ``id``, ``specimen``, ``form``, ``size``, ``noise``, ``rho``
-    (0 for white noise), ``seed``.  White-noise ``none`` cases and AR(1)
+    (0 for white noise), ``seed``.  :data:`_PLAN_LATER` adds 7 cases at the
+    end (roll offsets of 3 deg, alone and under added mass, and 4 deg).  White-noise ``none`` cases and AR(1)
     ``none`` cases (rho 0.8, 0.9, 0.95) are 12 each; six listed-effect cases
     and four out-of-library cases get AR(1) noise as well.
     """
@@ -928,6 +932,12 @@ def benchmark_cases(seed: int = 0) -> list:
                        ("stall_cap", 4.0), ("pitch_damping", 10.0),
                        ("theta_bias", math.radians(2.0))):
         add(form, size, 0.02, _RHOS[len(cases) % 3])
+    # added in session 5, after the rest so the earlier cases keep their ids and seeds:
+    # roll offsets large enough to see past f and C_D0 (alone and under added mass), so
+    # the two-effect rate is measured on pairs whose second effect the data can show
+    for form, size in _PLAN_LATER:
+        for j in range(2 if form == "massroll" else 3):
+            add(form, size, _NOISES[(len(cases) + j) % 3], 0.0)
     return cases
 
 
