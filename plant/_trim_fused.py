@@ -57,6 +57,12 @@ N_NEWTON_SEEDED = 4
 _STEPS_BY_SIZE = ((0.005, 3), (0.1, 4), (np.inf, 5))
 #: Batches up to this size use the full function for every column.
 _DIRECT = 64
+#: Batches of at least this many seeded columns use one seeded function for
+#: every grid interval, compiled to C once (the compiled-code cache of
+#: :mod:`samara_ctrl.controllers.codegen`; CasADi's virtual machine, same
+#: numbers, when nothing can be compiled).
+_COMPILE_MIN = 1000
+_COMPILED_STEPS = 5
 #: Anchor columns of a larger batch: one in this many, within these bounds.
 _ANCHOR_EVERY, _ANCHORS_MIN, _ANCHORS_MAX = 32, 32, 512
 _IG = PARAM_NAMES.index("g")
@@ -113,14 +119,15 @@ def fused_trim(n_nodes: int, k: int | None = None, n_steps: int = N_NEWTON_SEEDE
 
     ``k=None``: ``(u, p) -> (x, lam, residual, ok)`` with the full scan and
     :data:`N_NEWTON` steps; ``k`` an interval of the scan grid:
-    ``(u, p, seed) -> (...)``, seeded, ``n_steps`` Newton steps.
+    ``(u, p, seed) -> (...)``, seeded, ``n_steps`` Newton steps; ``k=-1``:
+    the same for the interval the seed is in (the whole grid evaluated).
     """
     from .equilibrium import LAMBDA_RANGE, _N_SCAN, _ref_functions
     fns = dict(_ref_functions(n_nodes), n_nodes=n_nodes)
     u = ca.SX.sym("u", len(INPUTS))
     p = ca.SX.sym("p", len(PARAM_NAMES))
     grid = np.geomspace(*LAMBDA_RANGE, _N_SCAN)
-    top = _N_SCAN - 1 if k is None else k + 1
+    top = _N_SCAN - 1 if k is None or k < 0 else k + 1
     ys = [fns["yaw"](g, u, p) for g in grid[:top + 1]]
     if k is None:
         lo, hi, has_root = ca.SX(grid[0]), ca.SX(grid[1]), ca.SX(0)
@@ -130,6 +137,18 @@ def fused_trim(n_nodes: int, k: int | None = None, n_steps: int = N_NEWTON_SEEDE
             hi = ca.if_else(up, grid[j + 1], hi)
             has_root = ca.logic_or(has_root, up)
         lam0, n_steps, ins, names = ca.sqrt(lo * hi), N_NEWTON, [u, p], ["u", "p"]
+    elif k < 0:
+        seed = ca.SX.sym("seed")
+        lo, hi, has_root, below = ca.SX(grid[0]), ca.SX(grid[1]), ca.SX(0), ca.SX(1)
+        for j in range(_N_SCAN - 1):                  # j: grid[j] <= seed < grid[j + 1]
+            here = ca.logic_and(seed >= grid[j], seed < grid[j + 1])
+            below = ca.logic_and(below, ys[j] < 0)    # every grid value up to j is < 0
+            lo = ca.if_else(here, grid[j], lo)
+            hi = ca.if_else(here, grid[j + 1], hi)
+            has_root = ca.logic_or(has_root, ca.logic_and(here, ca.logic_and(below,
+                                                                            ys[j + 1] >= 0)))
+        lam0 = ca.fmin(ca.fmax(seed, lo), hi)
+        ins, names = [u, p, seed], ["u", "p", "seed"]
     else:
         seed = ca.SX.sym("seed")
         has_root = ys[k + 1] >= 0
@@ -142,13 +161,30 @@ def fused_trim(n_nodes: int, k: int | None = None, n_steps: int = N_NEWTON_SEEDE
     # the full trim evaluates tan(theta) at the root, as the Python loop does
     x, res, ok = _finish(fns, lam, u, p, None if k is None else g_last)
     ok = ca.logic_and(ok, ca.logic_and(has_root, done))
-    name = "samara_trim_fused" if k is None else f"samara_trim_seeded_{k}_{n_steps}"
+    name = ("samara_trim_fused" if k is None else
+            f"samara_trim_seeded_{'any' if k < 0 else k}_{n_steps}")
     return ca.Function(name, ins, [x, lam, res, ok], names, ["x", "lam", "residual", "ok"])
 
 
 @functools.lru_cache(maxsize=256)
-def _mapped(n_nodes: int, k, n: int, n_steps: int = N_NEWTON_SEEDED) -> ca.Function:
-    return parallel_map(fused_trim(n_nodes, k, n_steps), n)
+def _mapped(n_nodes: int, k, n: int, n_steps: int = N_NEWTON_SEEDED,
+            compiled: bool = False) -> ca.Function:
+    fun = fused_trim(n_nodes, k, n_steps)
+    return parallel_map(compiled_function(fun, "batch trim") if compiled else fun, n)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(fun: ca.Function, what: str) -> ca.Function:
+    from samara_ctrl.controllers import codegen
+    name = fun.name()
+    return codegen.compile_source(name, codegen.generate_source([fun], name), fun,
+                                  cflags="-O1", what=what)
+
+
+def compiled_function(fun: ca.Function, what: str) -> ca.Function:
+    """``fun`` compiled to C through the verified compiled-code cache (``fun`` itself
+    when nothing can be compiled: same numbers, slower)."""
+    return _compiled(fun, what)
 
 
 @functools.lru_cache(maxsize=None)
@@ -162,8 +198,8 @@ def _sensitivity(n_nodes: int) -> ca.Function:
                        [-ca.jacobian(y, z) / ca.jacobian(y, lam)])
 
 
-def _run(n_nodes, k, cols, *args, n_steps=N_NEWTON_SEEDED):
-    out = _mapped(n_nodes, k, cols, n_steps)(*args)
+def _run(n_nodes, k, cols, *args, n_steps=N_NEWTON_SEEDED, compiled=False):
+    out = _mapped(n_nodes, k, cols, n_steps, compiled)(*args)
     return tuple(np.asarray(o) for o in out)
 
 
@@ -252,6 +288,12 @@ def _seeded(u, p, z, n_nodes, anchors, la, sens, wt, rows, rest, out):
     step = np.sum(sens[:, best] * (z[:, rest] - za[:, best]), axis=0)
     seed = la[best] + np.nan_to_num(step, nan=0.0, posinf=0.0, neginf=0.0)
     seed = np.where(seed > 0, seed, la[best])
+    if rest.size >= _COMPILE_MIN:            # one compiled call for every interval
+        got = _run(n_nodes, -1, rest.size, u[:, rest], p[:, rest], seed[None, :],
+                   n_steps=_COMPILED_STEPS, compiled=True)
+        out[0][:, rest] = got[0]
+        out[1][rest], out[2][rest], out[3][rest] = got[1].ravel(), got[2].ravel(), got[3].ravel() > 0
+        return
     k_of = np.searchsorted(np.geomspace(*LAMBDA_RANGE, _N_SCAN), seed, side="right") - 1
     size = np.abs(seed - la[best]) / la[best]
     steps = np.select([size < lim for lim, _ in _STEPS_BY_SIZE], [n for _, n in _STEPS_BY_SIZE])

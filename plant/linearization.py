@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import DEFAULT_NODES, INPUTS, get_model
+from .model import DEFAULT_NODES, INPUTS, get_model, parallel_map
 from .params import SamaraParams
 from .equilibrium import BatchTrim, TrimResult, trim
 from samara_ctrl.errors import InputError
@@ -112,7 +112,11 @@ def linearize_batch(bt: BatchTrim, *, n_nodes: int = DEFAULT_NODES):
     B : ndarray, shape (N, 4, 3)
     """
     n = len(bt)
-    jac = get_model(n_nodes).map("jac", n)
+    from ._trim_fused import _COMPILE_MIN, compiled_function
+    if n >= _COMPILE_MIN:                 # compiled once to C (same numbers), cached on disk
+        jac = parallel_map(compiled_function(get_model(n_nodes).jac, "batch linearisation"), n)
+    else:
+        jac = get_model(n_nodes).map("jac", n)
     out = jac(bt.x, bt.u, bt.p)
     A = np.asarray(out[0]).reshape(4, n, 4).transpose(1, 0, 2)
     B = np.asarray(out[1]).reshape(4, n, 3).transpose(1, 0, 2)

@@ -99,8 +99,11 @@ def test_single_trim_is_the_python_iteration():
             assert abs(new.lam - old.lam[0]) <= 1e-14 * old.lam[0]
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("case", ["bench", "multi", "gains"])
-def test_batch_equals_python_procedure(case):
+def test_batch_equals_python_procedure(case, compiled, monkeypatch):
+    if not compiled:        # the per-interval virtual-machine functions
+        monkeypatch.setattr(tf, "_COMPILE_MIN", 10 ** 9)
     rng = np.random.default_rng(5)
     n = 1500
     base = specimen("norberg")
