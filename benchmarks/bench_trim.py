@@ -16,7 +16,8 @@
    batch where psi, r0 and the wind vary too (several directions for the
    seeds): compiled and seeded against the Python procedure
    (``equilibrium._paper_python``, the old ``trim_batch``), same
-   ``linearize_batch``.
+   ``linearize_batch``; in between, the seeded path with everything on
+   CasADi's virtual machine (no compiled code).
 
 CPU is process time (both map threads count), wall is perf_counter.  The
 load average is printed before and after: on a loaded machine the ratios
@@ -168,10 +169,25 @@ def batch(rounds, n, several):
 
     P, U = _specimens(n, several)
     c, w, _ = _clock(lambda: linearize_batch(trim_batch(P, *U)))
-    print(f"  first call (builds the mapped functions): CPU {c:.3f} s, wall {w:.3f} s")
+    print(f"  first call (builds the mapped functions; compiles them when the disk cache "
+          f"has none): CPU {c:.3f} s, wall {w:.3f} s")
     _paper_python(P, U, 12, None)
+    from samara_ctrl.plant import _trim_fused
+
+    def vm(fn):                   # the seeded functions on CasADi's virtual machine
+        def run():
+            keep = _trim_fused._COMPILE_MIN
+            _trim_fused._COMPILE_MIN = 10 ** 12
+            try:
+                return fn()
+            finally:
+                _trim_fused._COMPILE_MIN = keep
+        return run
+
     runs = {"compiled trim_batch + linearize_batch": lambda: linearize_batch(trim_batch(P, *U)),
             "compiled trim_batch alone": lambda: trim_batch(P, *U),
+            "seeded, virtual machine: trim + linearize": vm(lambda: linearize_batch(trim_batch(P, *U))),
+            "seeded, virtual machine: trim alone": vm(lambda: trim_batch(P, *U)),
             "Python procedure + linearize_batch": lambda: linearize_batch(_paper_python(P, U, 12,
                                                                                         None)),
             "Python procedure alone": lambda: _paper_python(P, U, 12, None)}
@@ -184,8 +200,9 @@ def batch(rounds, n, several):
            for k, v in got.items()}
     print(f"  median of {rounds} interleaved rounds:")
     keys = list(runs)
-    for new, old in ((keys[0], keys[2]), (keys[1], keys[3])):
+    for new, mid, old in ((keys[0], keys[2], keys[4]), (keys[1], keys[3], keys[5])):
         _row(old, *med[old], unit=1, u="s")
+        _row(mid, *med[mid], base=med[old], unit=1, u="s")
         _row(new, *med[new], base=med[old], unit=1, u="s")
     print(f"  target: 10k trim_batch + linearize_batch <= 0.4 s -> {med[keys[0]][0]:.3f} s CPU, "
           f"{med[keys[0]][1]:.3f} s wall")

@@ -240,7 +240,9 @@ def trim_columns(u: np.ndarray, p: np.ndarray, n_nodes: int):
         wt = np.nan_to_num(np.mean(np.abs(sens), axis=1), nan=0.0, posinf=0.0)
         # rows whose spread moves lambda (not those that only scale the loads: round-off)
         rows = np.flatnonzero(wt * np.ptp(z, axis=1) > 1e-8 * np.median(out[1][anchors]))
-        if rows.size > 1:                     # several directions: more anchors
+        if rows.size > 1 and n - anchors.size < _COMPILE_MIN:
+            # several directions and the few seeded Newton steps of the interpreted
+            # functions: more anchors (the compiled one takes 5 steps from a 32-anchor seed)
             more = full(_spread(n, min(max(n // _ANCHOR_EVERY, _ANCHORS_MIN), _ANCHORS_MAX),
                                 anchors))
             sens = np.hstack([sens, _sens(n_nodes, out[1][more], z[:, more])])
