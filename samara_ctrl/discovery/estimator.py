@@ -255,9 +255,12 @@ class Discovery:
         compare_to_baseline(scores)
         sel, self.noise_model_ = self._noise(prob, fits, scores, select)
         adequacy = self._adequacy(prob, sel.effect, fits)
+        off = sense_check(prob, fits[sel.effect], sel.effect) if sel.effect != "none" else []
         self.path_ = [{"model": sel.effect, "adequate": adequacy["adequate"]}]
-        # forward selection: add effects while the model is not adequate (flights)
+        # forward selection: add effects while the model is not adequate (flights); a model
+        # that fits only against its physics (a LEV gain < 1) is not built on
         while (prob.kind == "transient" and not adequacy["adequate"] and sel.effect != "none"
+               and not off
                and len(candidate_effects(sel.effect)) < MAX_EFFECTS):
             parent = sel.effect
             have = {e.name for e in candidate_effects(parent)}
@@ -276,11 +279,13 @@ class Discovery:
                 break
             sel, self.noise_model_ = new, model
             adequacy = self._adequacy(prob, sel.effect, fits)
+            off = sense_check(prob, fits[sel.effect], sel.effect)
             self.path_.append({"model": sel.effect, "adequate": adequacy["adequate"]})
+        if off and not adequacy["adequate"]:
+            self.path_[-1]["next"] = "not built on: it fits only against its physical sense"
         self.adequacy_ = adequacy
         j = judge(sel, self.adequacy_, scores)
         self.localisation_ = prob.localise(fits["none"])
-        off = sense_check(prob, fits[sel.effect], sel.effect) if sel.effect != "none" else []
         if off:       # fits only against its physics (a LEV gain < 1): not named
             j = sense_judgement(j, sel.effect, fits[sel.effect], off, self.localisation_)
         self.adequacy_["unphysical"] = off

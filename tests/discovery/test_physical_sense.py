@@ -91,6 +91,9 @@ def test_tip_loss_is_not_named_a_lev(tmp_path):
     assert EFFECTS[d.hypothesis_.split("+")[0]].family == "lev"
     assert d.adequacy_["unphysical"] and "a LEV adds lift" in d.verdict_text_
     assert "less lift than the model" in d.verdict_text_
+    # an unphysical model is not built on by forward selection
+    last = d.path_[-1]
+    assert last["adequate"] or last["next"].startswith("not built on")
 
 
 @pytest.mark.parametrize("case_id", [134, 140])
