@@ -23,9 +23,10 @@ Two solvers share the one model definition of :mod:`samara_ctrl.plant.model`:
     :func:`trim_batch`.  Both run as compiled CasADi calls
     (:mod:`._trim_fused`: the scan, a fixed number of the same Newton
     steps and the residual check in one function; batches seeded from a
-    few solved columns); a column the compiled path does not accept is
-    decided by the step-by-step Python procedure, which gives the same
-    result or raises the same :class:`TrimError`.
+    few solved columns, and from 1,000 columns compiled to C once through
+    the verified compiled-code cache); a column the compiled path does not
+    accept is decided by the step-by-step Python procedure, which gives the
+    same result or raises the same :class:`TrimError`.
 ``method="newton"``
     Damped Newton on the full residual ``f(x, u) = 0`` for
     ``(theta, phi_dot, v0)`` with the exact AD Jacobian, from ``x0`` or by

@@ -210,3 +210,6 @@ def test_other_node_counts():
         old = _paper_python(base.vector()[:, None], np.array([[0.1], [base.cd0], [0.0]]),
                             n_nodes, None)
         assert np.max(np.abs(new.x - old.x[:, 0]) / np.maximum(np.abs(old.x[:, 0]), 1)) < 1e-12
+    P, U, _ = _random_cases(200, seed=8)
+    new = trim_batch(P, *U, n_nodes=6)
+    _assert_same_trim(new, _paper_python(P, U, 6, None))
