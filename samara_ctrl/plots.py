@@ -1,21 +1,80 @@
 """Plots of samara responses, with labelled axes and units (degrees and rev/s
-appear only here, at the edge)."""
+appear only here, at the edge).
+
+Each figure has a fixed layout (:data:`LAYOUTS`, subplot margins chosen for
+its labels) rather than ``tight_layout``, which measured every text of the
+figure and made the saved figure draw twice.  ``fig=REUSE`` draws into a
+figure of the right shape that this module keeps (one per shape and
+thread, outside pyplot) and empties for each call: the report draws its
+figures that way, without creating figures or importing pyplot.
+"""
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
-__all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep", "plot_closed_loop"]
+__all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep", "plot_closed_loop", "REUSE",
+           "LAYOUTS"]
+
+#: Pass as ``fig=`` to draw into a kept, emptied figure (see the module docstring); save it
+#: before the next call with the same shape.
+REUSE = "reuse"
+#: Subplot margins of each figure (fractions of the figure), with room for the widest
+#: expected tick labels, axis labels and the (two-line) suptitle.
+LAYOUTS = {
+    "transient": dict(left=0.085, right=0.985, bottom=0.085, top=0.93, wspace=0.24, hspace=0.09),
+    "psi": dict(left=0.085, right=0.985, bottom=0.085, top=0.905, wspace=0.24, hspace=0.17),
+    "eigen": dict(left=0.072, right=0.986, bottom=0.07, top=0.89, wspace=0.2, hspace=0.27),
+    "closed_loop": dict(left=0.062, right=0.988, bottom=0.085, top=0.91, wspace=0.28,
+                        hspace=0.09),
+}
+_KEPT = threading.local()
+
+
+def _empty(fig):
+    """Remove what a previous call drew, keeping the axes, their ticks and insets."""
+    for ax in fig.axes:
+        for a in (ax, *ax.child_axes):
+            for art in (*a.lines, *a.collections, *a.patches, *a.texts, *a.images):
+                art.remove()
+            if a.legend_ is not None:
+                a.legend_.remove()
+            for loc in ("center", "left", "right"):
+                a.set_title("", loc=loc)
+            a.relim()
+            a.set_autoscale_on(True)
+    if fig._suptitle is not None:
+        fig._suptitle.set_text("")
+
+
+def _kept(nrows, ncols, figsize, sharex):
+    figs = _KEPT.__dict__.setdefault("figures", {})
+    key = (nrows, ncols, tuple(figsize), sharex)
+    fig = figs.get(key)
+    if fig is None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = figs[key] = Figure(figsize=figsize)
+        FigureCanvasAgg(fig)
+        fig.subplots(nrows, ncols, sharex=sharex)
+    else:
+        _empty(fig)
+    return fig
 
 
 def _figure(fig, nrows, ncols, figsize, sharex=False):
-    """``(fig, axes)``: ``fig`` (default a new ``nrows x ncols`` figure) and its axes, flat."""
+    """``(fig, axes)``: ``fig`` (default a new ``nrows x ncols`` pyplot figure; ``REUSE``:
+    the kept one of that shape, emptied) and its axes, flat."""
     if fig is None:
         import matplotlib.pyplot as plt
 
         fig, _ = plt.subplots(nrows, ncols, figsize=figsize, sharex=sharex)
+    elif isinstance(fig, str) and fig == REUSE:
+        fig = _kept(nrows, ncols, figsize, sharex)
     return fig, np.asarray(fig.axes).ravel()
 
 
@@ -32,8 +91,8 @@ def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
         Steady state drawn as dotted lines.
     title : str, optional
         Figure title.
-    fig : matplotlib.figure.Figure, optional
-        Figure to draw into (default: a new one).
+    fig : matplotlib.figure.Figure or REUSE, optional
+        Figure to draw into (default: a new one; :data:`REUSE`: the kept one).
 
     Returns
     -------
@@ -67,7 +126,7 @@ def plot_transient(responses, labels=None, trim=None, title=None, fig=None):
         axes[0].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(**LAYOUTS["transient"])
     return fig
 
 
@@ -80,6 +139,9 @@ def plot_eigen_sweep(sweep, fig=None):
     Parameters
     ----------
     sweep : samara_ctrl.stability.EigenSweep
+        The sweep (:func:`samara_ctrl.stability.eigen_sweep`).
+    fig : matplotlib.figure.Figure or REUSE, optional
+        Figure to draw into (default: a new one; :data:`REUSE`: the kept one).
 
     Returns
     -------
@@ -110,7 +172,8 @@ def plot_eigen_sweep(sweep, fig=None):
         slow = [sweep.eig[key][i][np.abs(sweep.eig[key][i].imag) < 20] for key in styles]
         slow = np.concatenate([s.ravel() for s in slow])
         if slow.size:
-            ins = ax.inset_axes([0.55, 0.3, 0.42, 0.4])
+            ins = ax.child_axes[0] if ax.child_axes else ax.inset_axes([0.55, 0.3, 0.42, 0.4])
+            ins.set_visible(True)
             for key, (marker, color, label, size) in styles.items():
                 ev = sweep.eig[key][i].ravel()
                 ev = ev[np.abs(ev.imag) < 20]
@@ -123,18 +186,32 @@ def plot_eigen_sweep(sweep, fig=None):
             ins.tick_params(labelsize=7)
             ins.set_title("slow eigenvalues", fontsize=7)
             ins.grid(True, alpha=0.3)
+        elif ax.child_axes:                       # a kept figure's inset, not needed now
+            ax.child_axes[0].set_visible(False)
     axes[0].legend(loc="upper left", fontsize=8)
     s = sweep.summary()
     fig.suptitle(f"{sweep.specimen}: eigenvalues under parameter perturbations (paper Fig. 10) "
                  f"about psi = {math.degrees(sweep.psi):.4g} deg, C_D0 = {sweep.cd0:.4g}\n"
                  f"largest relative eigenvalue distance: A_e* {s['A_star']['max_relative']:.2f}, "
                  f"A_bar_e {s['A_bar']['max_relative']:.2f}")
-    fig.tight_layout()
+    fig.subplots_adjust(**LAYOUTS["eigen"])
     return fig
 
 
 def plot_psi_sweep(sweep, fig=None):
-    """Figs. 5-6: steady yaw rate, pitch, vertical velocity and tip-speed ratio over psi."""
+    """Figs. 5-6: steady yaw rate, pitch, vertical velocity and tip-speed ratio over psi.
+
+    Parameters
+    ----------
+    sweep : samara_ctrl.stability.PsiSweep
+        The sweep (:func:`samara_ctrl.stability.psi_sweep`).
+    fig : matplotlib.figure.Figure or REUSE, optional
+        Figure to draw into (default: a new one; :data:`REUSE`: the kept one).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, axes = _figure(fig, 2, 2, (10, 7), sharex=True)
     psi = np.degrees(sweep.psi)
     data = [(sweep.phi_dot / (2 * math.pi), r"steady yaw rate $\dot\phi$ (rev/s)", "(5a)"),
@@ -153,7 +230,7 @@ def plot_psi_sweep(sweep, fig=None):
         ax.set_xlabel(r"feathering (roll) angle $\psi$ (deg)")
     fig.suptitle(f"{sweep.specimen}: steady autorotation over the feathering angle "
                  f"(paper Figs. 5-6) at C_D0 = {sweep.cd0:.4g}")
-    fig.tight_layout()
+    fig.subplots_adjust(**LAYOUTS["psi"])
     return fig
 
 
@@ -174,8 +251,9 @@ def plot_closed_loop(runs, cplant=None, title=None, fig=None):
         Draws the actuator limits.
     title : str, optional
         Figure title.
-    fig : matplotlib.figure.Figure, optional
-        Figure with six axes to draw into (default: a new one).
+    fig : matplotlib.figure.Figure or REUSE, optional
+        Figure with six axes to draw into (default: a new one; :data:`REUSE`:
+        the kept one).
 
     Returns
     -------
@@ -222,5 +300,5 @@ def plot_closed_loop(runs, cplant=None, title=None, fig=None):
             a.legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(**LAYOUTS["closed_loop"])
     return fig

@@ -54,12 +54,26 @@ class ReportError(SamaraError, RuntimeError):
     """The report cannot be written (the message says why)."""
 
 
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
+#: Resolution of the report's figures (dots per inch).
+FIGURE_DPI = 90
 
+
+def _png(fig) -> bytes:
+    """The PNG of a figure drawn with ``fig=REUSE`` (kept by :mod:`samara_ctrl.plots`, not
+    pyplot's: nothing to close), drawn once at :data:`FIGURE_DPI`.
+
+    The canvas is encoded as RGB (the figure is opaque) with fast deflate: the same
+    pixels as ``savefig``, in half its encoding time.
+    """
+    from PIL import Image
+
+    fig.set_dpi(FIGURE_DPI)
+    fig.canvas.draw()
+    size = fig.canvas.get_width_height(physical=True)
+    img = Image.frombuffer("RGBA", size, fig.canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
+    img.convert("RGB").save(buf, format="png", compress_level=1,
+                            dpi=(FIGURE_DPI, FIGURE_DPI))
     return buf.getvalue()
 
 
@@ -114,7 +128,7 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
         ``json["error"]`` says why.
     """
     from samara_ctrl.plant import TrimError, as_params, trim
-    from samara_ctrl.plots import plot_eigen_sweep, plot_psi_sweep, plot_transient
+    from samara_ctrl.plots import REUSE, plot_eigen_sweep, plot_psi_sweep, plot_transient
     from samara_ctrl.stability import analyse, eigen_sweep, psi_sweep
 
     t0 = time.perf_counter()
@@ -137,14 +151,15 @@ def build_report(spec, psi: float = 0.0, cd0: float | None = None,
     # every section at the report's inputs (psi, cd0), and labelled with them
     sweep = eigen_sweep(p, psi=psi, cd0=cd0)
     psis = psi_sweep(p, cd0=cd0)
-    from samara_ctrl.plant import simulate
-    transient = simulate(p, t_end=2.0, psi=psi, cd0=cd0)
+    from samara_ctrl.plant.simulation import simulate_arrays
+    transient = simulate_arrays(p, t_end=2.0, psi=psi, cd0=cd0)
+    # each figure saved before the next is drawn: psi and transient share one kept figure
     figures = {
-        "fig10": _png(plot_eigen_sweep(sweep)),
-        "psi": _png(plot_psi_sweep(psis)),
+        "fig10": _png(plot_eigen_sweep(sweep, fig=REUSE)),
+        "psi": _png(plot_psi_sweep(psis, fig=REUSE)),
         "transient": _png(plot_transient(transient, labels=["from rest"], trim=tr,
                                          title=f"{p.name}: transient from rest at "
-                                               f"{_at(psi, tr.cd0)}")),
+                                               f"{_at(psi, tr.cd0)}", fig=REUSE)),
     }
     if controller not in (None, "lqr"):
         raise ReportError(f"controller section: only 'lqr' is supported, got {controller!r}")
