@@ -44,6 +44,8 @@ def _empty(fig):
                 a.legend_.remove()
             for loc in ("center", "left", "right"):
                 a.set_title("", loc=loc)
+            a.set_xlabel("")
+            a.set_ylabel("")
             a.relim()
             a.set_autoscale_on(True)
     if fig._suptitle is not None:
