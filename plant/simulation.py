@@ -21,7 +21,7 @@ functions CVODES calls and the output map are C compiled once per model and
 machine into the verified cache of :mod:`samara_ctrl.controllers.codegen`
 (:func:`model_library`; what CasADi's ``jit`` option compiles, but not
 rebuilt by every process): the interpreted numbers bit for bit, a 3 s
-transient from rest in about 3 ms.  Without a compiler or a private cache
+transient from rest in about 2 ms.  Without a compiler or a private cache
 folder the interpreted functions run (one warning; same numbers, slower).
 :func:`simulate` returns a python-control :class:`~control.TimeResponseData`
 with named signals; :func:`simulate_arrays` the arrays, without python-control.
