@@ -482,6 +482,8 @@ def simulate_arrays(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: f
         raise InputError(f"x0 theta must be in (-90, 90) deg, got {math.degrees(x0[0]):.3g} deg")
     cd0 = params.cd0_input(cd0)
     u = _check_vec("inputs (psi, cd0, w)", [psi, cd0, w], 3)
+    rtol = real("rtol", rtol, gt=0, what="simulate")
+    atol = real("atol", atol, gt=0, what="simulate")
     F, H, rows = _grid_pieces(key, n_nodes, with_position, float(rtol), float(atol),
                               bool(compiled))
     up, n = np.concatenate([u, params.vector()]), t.size

@@ -126,14 +126,14 @@ def cmd_linearize(args):
 
 
 def cmd_simulate(args):
-    from samara_ctrl.plant import simulate, trim
+    from samara_ctrl.plant import simulation, trim
     json_path = None if args.json == STDOUT else args.json
     outs = check_outputs({"--csv": args.csv, "--plot": args.plot, "--json": json_path},
                          [args.specimen], force=args.force)
     say = _say(args)
     p = _specimen(args.specimen)
     psi = math.radians(args.psi)
-    resp = simulate(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
+    resp = simulation.simulate_arrays(p, t_end=args.t_end, x0=args.x0, psi=psi, cd0=args.cd0)
     try:
         tr = trim(p, psi=psi, cd0=args.cd0)
     except SamaraError as exc:  # a transient without an equilibrium is still a transient

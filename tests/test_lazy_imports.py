@@ -59,6 +59,16 @@ def test_trim_subcommand_imports_no_python_control():
     assert _heavy_after(code) == []
 
 
+def test_simulate_subcommand_imports_no_python_control():
+    code = ("import contextlib, io, json\n"
+            "from samara_ctrl.cli import main\n"
+            "buf = io.StringIO()\n"
+            "with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):\n"
+            "    assert main(['simulate', 'norberg', '--json', '-']) == 0\n"
+            "assert json.loads(buf.getvalue())['peak_descent_speed'] > 0\n")
+    assert [m for m in _heavy_after(code) if m != "matplotlib"] == []
+
+
 def test_analyse_takes_a_from_the_jacobians(catalogue_trims):
     """``analyse`` gets A without building a StateSpace: bit-identical to ``linearize(tr).A``."""
     import numpy as np

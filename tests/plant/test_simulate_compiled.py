@@ -196,3 +196,10 @@ def test_simulate_arrays_imports_no_python_control():
                          timeout=300)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.splitlines()[-1]) == []
+
+
+@pytest.mark.parametrize("name, value", [("rtol", -1e-8), ("rtol", 0.0), ("atol", float("nan"))])
+def test_bad_tolerances_are_input_errors(name, value):
+    from samara_ctrl.errors import InputError
+    with pytest.raises(InputError, match=name):
+        simulate(specimen("norberg"), **{name: value})
