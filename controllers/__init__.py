@@ -22,7 +22,7 @@ samara_ctrl.controllers`` costs nothing, and ``from samara_ctrl.controllers
 import design_lqr`` imports the LQR's modules only, not the MPC's.
 """
 
-import importlib as _importlib
+from samara_ctrl._lazy import lazy_names as _lazy_names
 
 #: public names, by the submodule that defines them (imported on first use)
 _LAZY = {
@@ -59,15 +59,4 @@ __all__ = ["CL_INPUTS", "CL_STATES", "ControlledPlant", "DragActuator", "FlapSer
            "MPCController", "SOLVERS", "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL"]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(_importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    if name in _SUBMODULES:
-        return _importlib.import_module(f".{name}", __name__)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = _lazy_names(__name__, globals(), _LAZY, _SUBMODULES)

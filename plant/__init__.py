@@ -9,7 +9,7 @@ imported on first use (PEP 562), so ``samara-ctrl trim`` does not pay for
 python-control's scipy.signal and matplotlib imports.
 """
 
-import importlib as _importlib
+from samara_ctrl._lazy import lazy_names as _lazy_names
 
 from .model import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES, STATES_WITH_POSITION, get_model
 from .params import SamaraParams, SpecimenError, load_specimen_toml
@@ -27,7 +27,7 @@ __all__ = [
 #: public names imported on first use, by the submodule that defines them
 _LAZY = {
     "jacobians": "linearization", "linearize": "linearization", "linearize_batch": "linearization",
-    "SimulationError": "simulation", "simulate": "simulation",
+    "SimulationError": "simulation", "simulate": "simulation", "simulate_arrays": "simulation",
     "samara_system": "system",
 }
 #: submodules reachable as attributes (``samara_ctrl.plant.simulation``) before an import
@@ -35,18 +35,7 @@ _SUBMODULES = frozenset({"effects", "equilibrium", "linearization", "model", "pa
                          "simulation", "specimens", "system", "_newton"})
 
 __all__ += ["jacobians", "linearize", "linearize_batch", "SimulationError", "simulate",
-            "samara_system"]
+            "simulate_arrays", "samara_system"]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(_importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    if name in _SUBMODULES:
-        return _importlib.import_module(f".{name}", __name__)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = _lazy_names(__name__, globals(), _LAZY, _SUBMODULES)
