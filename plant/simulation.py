@@ -209,83 +209,6 @@ UP_NAMES = tuple(INPUTS) + tuple(PARAM_NAMES)
 
 
 @functools.lru_cache(maxsize=64)
-def sensitivity_integrator(grid: tuple, fit: tuple = (), nuisance: tuple = (), *,
-                           n_nodes: int = DEFAULT_NODES, with_position: bool = False,
-                           rtol: float = 1e-7, atol: float = 1e-9) -> ca.Function:
-    """States and their forward sensitivities over an output grid.
-
-    Parameters
-    ----------
-    grid : tuple of float
-        Output times (s); the first is the initial time.
-    fit : tuple of str, optional
-        Entries of ``up = [u; p]`` (names of :data:`UP_NAMES`, e.g.
-        ``("f", "cd0", "k_lev")`` or ``("w",)``) to differentiate by.
-    nuisance : tuple of int, optional
-        Indices of the initial states to differentiate by.
-    n_nodes : int, optional
-        Quadrature node count.
-    with_position : bool, optional
-        Include the ``phi`` and ``z`` states.
-    rtol, atol : float, optional
-        CVODES tolerances (default 1e-7, 1e-9).
-
-    Returns
-    -------
-    casadi.Function
-        ``F(x0, up) -> (X, S)``.  ``X`` holds the states at every grid time
-        (``nx x N``, first column ``x0``).  Column ``k`` of ``S``
-        (``nx*ncol x N``) is the column-major ``vec`` of the ``nx x ncol``
-        sensitivity ``dx(t_k) / d[up[fit]; x0[nuisance]]``, so
-        ``S.reshape(ncol, nx, N).transpose(1, 0, 2)`` gives it as
-        ``(nx, ncol, N)``.  The values of the ``fit`` entries are read from
-        ``up``.
-
-    Notes
-    -----
-    The sensitivities are integrated together with the states, as the
-    forward sensitivity system ``dS/dt = f_x S + [f_theta, 0]``, whose
-    Jacobians ``f_x`` and ``f_theta`` CasADi derives by AD from the one
-    model; the error control of CVODES covers states and sensitivities.
-    CasADi can also differentiate the plain integrator itself; on a 3-flight
-    discovery problem that was measured about 4x slower (31 against 7.7 ms
-    per call for 150 output times and 5 directions), so the augmented system
-    is built here instead.
-    """
-    unknown = [n for n in fit if n not in UP_NAMES]
-    if unknown:
-        raise InputError(f"cannot differentiate by {unknown}: not inputs or parameters of "
-                         f"the model ({', '.join(UP_NAMES)})")
-    model = get_model(n_nodes, with_position)
-    nx, nu = model.nx, len(INPUTS)
-    x = ca.SX.sym("x", nx)
-    up = ca.SX.sym("up", len(UP_NAMES))
-    th = ca.SX.sym("th", len(fit))
-    entries = [up[i] for i in range(len(UP_NAMES))]
-    for k, name in enumerate(fit):
-        entries[UP_NAMES.index(name)] = th[k]
-    upf = ca.vertcat(*entries)
-    f = model.f(x, upf[:nu], upf[nu:])
-    ncol = len(fit) + len(nuisance)
-    S = ca.SX.sym("S", nx, ncol)
-    fp = ca.jacobian(f, th) if fit else ca.SX(nx, 0)
-    dS = ca.jacobian(f, x) @ S + ca.horzcat(fp, ca.SX(nx, len(nuisance)))
-    F = cvodes("samara_sens", {"x": ca.vertcat(x, ca.vec(S)), "p": ca.vertcat(th, up),
-                               "ode": ca.vertcat(f, ca.vec(dS))},
-               grid[1:], t0=grid[0], rtol=rtol, atol=atol, max_num_steps=100000)
-    S0 = np.zeros((nx, ncol))
-    for j, i in enumerate(nuisance):
-        S0[i, len(fit) + j] = 1.0
-    x0m = ca.MX.sym("x0", nx)
-    upm = ca.MX.sym("up", len(UP_NAMES))
-    thm = ca.vertcat(*[upm[UP_NAMES.index(n)] for n in fit]) if fit else ca.MX(0, 1)
-    z0 = ca.vertcat(x0m, ca.DM(S0.ravel(order="F")))
-    Z = ca.horzcat(z0, F(x0=z0, p=ca.vertcat(thm, upm))["xf"])
-    return ca.Function("samara_sens_grid", [x0m, upm], [Z[:nx, :], Z[nx:, :]],
-                       ["x0", "up"], ["X", "S"])
-
-
-@functools.lru_cache(maxsize=64)
 def zoh_integrator(f: ca.Function, dt: float, substeps: int, rtol: float = 1e-8,
                    atol: float = 1e-10) -> ca.Function:
     """CVODES over one sample interval with ZOH commands and a linear wind ramp.
@@ -517,3 +440,12 @@ def simulate_arrays(params: SamaraParams, t_end: float = 3.0, x0=None, *, psi: f
     run()
     return SimulationArrays(t, X[:n].T, Y[:n].T, np.repeat(u[:, None], n, axis=1),
                             tuple(model.states), tuple(model.outputs), tuple(INPUTS), params)
+
+
+
+def __getattr__(name):
+    # sensitivity_integrator moved to plant/sensitivity.py (which builds on cvodes)
+    if name == "sensitivity_integrator":
+        from .sensitivity import sensitivity_integrator
+        return sensitivity_integrator
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

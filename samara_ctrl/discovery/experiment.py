@@ -35,7 +35,8 @@ import numpy as np
 from samara_ctrl.errors import SamaraError
 from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES_WITH_POSITION
 from samara_ctrl.plant.effects import EFFECTS
-from samara_ctrl.plant.simulation import UP_NAMES, integrator, sensitivity_integrator
+from samara_ctrl.plant.sensitivity import sensitivity_integrator
+from samara_ctrl.plant.simulation import UP_NAMES, integrator
 from samara_ctrl.results import JSONResult, jsonable
 
 from .problem import DiscoveryError

@@ -23,7 +23,7 @@ from scipy.optimize import least_squares
 
 from samara_ctrl.plant import DEFAULT_NODES, INPUTS, PARAM_NAMES, STATES_WITH_POSITION
 from samara_ctrl.plant.effects import EFFECTS
-from samara_ctrl.plant.simulation import sensitivity_integrator
+from samara_ctrl.plant.sensitivity import sensitivity_integrator
 
 from .candidates import bound_hits, fitted_symbols, is_sensor, search_bounds, tunable
 from .noise import ar1_noise_model, noise_estimate, whitened_chi2
