@@ -52,22 +52,29 @@ def flights(k, folder):
 
 
 def scaling(ks, repeat):
+    """Median time per k; the rounds are interleaved over k (and the two fold schemes),
+    so a drift of the shared machine's speed does not bend the power law."""
     from samara_ctrl.discovery import Discovery
-    rows = {}
     tmp = tempfile.mkdtemp(prefix="samara_speed_")
+    data = {k: flights(k, Path(tmp) / f"k{k}")[0] for k in ks}
     for k in ks:
-        fl, _ = flights(k, Path(tmp) / f"k{k}")
-        Discovery("norberg").fit(fl)                       # warm the integrator caches
-        times = {"step": [], "refit": []}
-        for _ in range(repeat):
+        Discovery("norberg").fit(data[k])                  # warm the integrator caches
+    times = {k: {"step": [], "refit": []} for k in ks}
+    effect = {}
+    for _ in range(repeat):
+        for k in ks:
             for mode in ("step", "refit"):
                 t0 = time.perf_counter()
-                d = Discovery("norberg", refit_folds=(mode == "refit")).fit(fl)
-                times[mode].append(time.perf_counter() - t0)
-        rows[k] = {m: statistics.median(v) for m, v in times.items()}
-        rows[k]["effect"] = d.effect_
+                d = Discovery("norberg", refit_folds=(mode == "refit")).fit(data[k])
+                times[k][mode].append(time.perf_counter() - t0)
+                effect[k] = d.effect_
+    rows = {}
+    for k in ks:
+        rows[k] = {m: statistics.median(v) for m, v in times[k].items()}
+        rows[k]["effect"] = effect[k]
         print(f"  k = {k}: one-step folds {rows[k]['step']:6.2f} s, refitted folds "
-              f"{rows[k]['refit']:6.2f} s (median of {repeat}; named {d.effect_})", flush=True)
+              f"{rows[k]['refit']:6.2f} s (median of {repeat}, rounds interleaved over k; "
+              f"named {effect[k]})", flush=True)
     lk = [math.log(k) for k in ks]
     for m in ("step", "refit"):
         ly = [math.log(rows[k][m]) for k in ks]
