@@ -23,7 +23,10 @@ __all__ = ["plot_transient", "plot_eigen_sweep", "plot_psi_sweep", "plot_closed_
 #: before the next call with the same shape.
 REUSE = "reuse"
 #: Subplot margins of each figure (fractions of the figure), with room for the widest
-#: expected tick labels, axis labels and the (two-line) suptitle.
+#: expected tick labels, axis labels and the (two-line) suptitle.  Panel titles are set
+#: at ``y=1.0`` explicitly: matplotlib's automatic title placement measures every tick
+#: label of the panel at each draw (0.37 s of a report), and these panels have no top
+#: tick labels for it to avoid.
 LAYOUTS = {
     "transient": dict(left=0.085, right=0.985, bottom=0.085, top=0.93, wspace=0.24, hspace=0.09),
     "psi": dict(left=0.085, right=0.985, bottom=0.085, top=0.905, wspace=0.24, hspace=0.17),
@@ -165,7 +168,7 @@ def plot_eigen_sweep(sweep, fig=None):
                    zorder=5, label="nominal")
         ax.set_title(f"({'abcd'[i] if i < 4 else i}) {_PARAM_LABEL.get(name, name)} "
                      f"{int(round(100 * (sweep.factors[0] - 1)))}% .. "
-                     f"+{int(round(100 * (sweep.factors[-1] - 1)))}%")
+                     f"+{int(round(100 * (sweep.factors[-1] - 1)))}%", y=1.0)
         ax.set_xlabel("real part (1/s)")
         ax.set_ylabel("imaginary part (rad/s)")
         ax.axvline(0, color="0.6", lw=0.8)
@@ -186,7 +189,7 @@ def plot_eigen_sweep(sweep, fig=None):
             ins.set_ylim(-max(1.0, 1.2 * np.abs(slow.imag).max()),
                          max(1.0, 1.2 * np.abs(slow.imag).max()))
             ins.tick_params(labelsize=7)
-            ins.set_title("slow eigenvalues", fontsize=7)
+            ins.set_title("slow eigenvalues", fontsize=7, y=1.0)
             ins.grid(True, alpha=0.3)
         elif ax.child_axes:                       # a kept figure's inset, not needed now
             ax.child_axes[0].set_visible(False)
@@ -226,7 +229,7 @@ def plot_psi_sweep(sweep, fig=None):
             ax.plot(psi[~sweep.stable], y[~sweep.stable], "rx", label="unstable")
         ax.axvline(0, color="0.6", lw=0.8)
         ax.set_ylabel(label)
-        ax.set_title(f"Fig. {tag}", fontsize=9, loc="left")
+        ax.set_title(f"Fig. {tag}", fontsize=9, loc="left", y=1.0)
         ax.grid(True, alpha=0.3)
     for ax in axes[2:]:
         ax.set_xlabel(r"feathering (roll) angle $\psi$ (deg)")
