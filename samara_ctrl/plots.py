@@ -49,6 +49,7 @@ def _empty(fig):
                 a.set_title("", loc=loc)
             a.set_xlabel("")
             a.set_ylabel("")
+            a.set_prop_cycle(None)            # colours start again from the first
             a.relim()
             a.set_autoscale_on(True)
     if fig._suptitle is not None:

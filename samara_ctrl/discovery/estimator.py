@@ -248,8 +248,9 @@ class Discovery:
                 scores[name] = prob.not_identifiable(name)
                 self._log(f"  {name:24s} not identifiable from this data")
         keep, twins = screened(prob, fits["none"], singles, scores, log=self._log)
-        for name in keep:       # from the baseline's calibration and initial states
-            self._score(prob, name, fits, scores, warm=fits["none"])
+        warm = fits["none"] if prob.kind == "transient" else None
+        for name in keep:       # flights: from the baseline's calibration and initial states
+            self._score(prob, name, fits, scores, warm=warm)
         self._twin_map.update(twins)
         copy_twins(self._twin_map, fits, scores)
         compare_to_baseline(scores)

@@ -172,3 +172,14 @@ def test_the_report_imports_no_pyplot(tmp_path):
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.splitlines()[-1]) == []
+
+
+def test_a_reused_figure_starts_its_colours_again(norberg):
+    # before: a kept figure's colour cycle went on from its previous use (a report after a
+    # two-run plot drew its transient in the second colour)
+    import matplotlib
+    tra = simulate_arrays(norberg, t_end=1.0)
+    plots.plot_transient([tra, tra], labels=["a", "b"], fig=plots.REUSE)
+    fig = plots.plot_transient(tra, labels=["a"], fig=plots.REUSE)
+    first = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"][0]
+    assert matplotlib.colors.same_color(fig.axes[0].lines[0].get_color(), first)
