@@ -347,10 +347,10 @@ def cmd_discover(args):
     loc = r["localisation"]
     say(f"  baseline residual is largest in channel {loc['worst_channel']}, phase "
           f"'{loc['worst_phase']}', equation {loc['worst_equation']}")
-    corr = r.get("correction")
-    if corr:
-        sel = [t for t in corr["terms"] if t["selected"]]
-        say(f"  sparse correction of the {corr['equation']} equation (a hypothesis, not a "
+    if corr := r.get("correction"):
+        sel = [t for t in corr.get("terms", []) if t["selected"]]
+        say(f"  sparse correction not fitted: {corr['error']}" if "terms" not in corr else
+            f"  sparse correction of the {corr['equation']} equation (a hypothesis, not a "
               f"named effect): " + (", ".join(
                   f"{t['name']} ({t['symbol']}) {t['coefficient']:.4g} +- {t['stderr']:.2g} "
                   f"{t['unit']}, selected in {100 * t['frequency']:.0f} % of resamples"

@@ -34,9 +34,12 @@ def correction(d):
         of pitch, yaw and heave is tried: a missing moment in one shows in
         the channels of all), with ``on_top_of`` (the
         model it corrects) and ``tried`` (each equation's residual and
-        terms); None when the verdict is ``explained`` or the data are steady.
+        terms; an equation whose refit leaves the model's domain is listed with its
+        ``error``); only ``on_top_of`` and ``error`` when no equation could be
+        corrected (the verdict stands either way); None when the verdict is
+        ``explained`` or the data are steady.
     """
-    from .problem import EQUATIONS
+    from .problem import EQUATIONS, DiscoveryError
     from .sparse import sparse_correction
     prob = d.problem_
     if prob.kind != "transient" or d.verdict_ == "explained":
@@ -47,12 +50,20 @@ def correction(d):
     model = d.selected_
     params = prob.augmented(d.candidates_[model])
     flights = [fd.flight for fd in prob.data]
-    tried = {eq: sparse_correction(flights, params, eq) for eq in equations}
+    tried, failed = {}, {}
+    for eq in equations:      # a follow-up hypothesis: its failure never stops the verdict
+        try:
+            tried[eq] = sparse_correction(flights, params, eq)
+        except DiscoveryError as exc:
+            failed[eq] = str(exc)
+    if not tried:
+        return {"on_top_of": model, "error": "; ".join(f"{eq}: {m}" for eq, m in failed.items())}
     best = min(tried, key=lambda eq: tried[eq].residual_rms_after)
     out = tried[best].to_dict()
     out["on_top_of"] = model
     out["tried"] = {eq: {"residual_rms_after": r.residual_rms_after, "selected": r.selected}
                     for eq, r in tried.items()}
+    out["tried"].update({eq: {"error": m} for eq, m in failed.items()})
     return out
 
 

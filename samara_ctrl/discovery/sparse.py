@@ -426,7 +426,10 @@ def sparse_correction(flights, params, equation, *, nodes=None, library=None, n_
         rms_before = rms_after = np.sqrt(r @ r / max(r.size - n_nuis, 1))
         if chosen:        # refit (nonlinear, all data), then the spread over the half samples
             act = nuis | np.pad(sel, (0, rc - k))
-            z1, (r1, J1) = _gauss_newton(design, np.where(act, zf, 0.0), act)
+            start = np.where(act, zf, 0.0)      # the library fit without the dropped terms,
+            if design.evaluate(start) is None:   # unless that leaves the model's domain:
+                start = z0                       # then from the baseline (terms at 0)
+            z1, (r1, J1) = _gauss_newton(design, start, act)
             A, s = _unit_columns(J1[:, act])
             var = np.diag(_pinv(A.T @ A))[:len(chosen)] / s[:len(chosen)] ** 2
             dof = max(r1.size - n_nuis - len(chosen), 1)

@@ -138,3 +138,27 @@ def test_sample_steady_rows_in_examples_data(tmp_path, capsys):
     capsys.readouterr()
     r = json.loads(out.read_text())
     assert rc == 0 and r["effect"] == "updraft" and r["data"] == "steady"
+
+
+@pytest.mark.parametrize("fail", [("pitch",), ("pitch", "yaw", "heave")])
+def test_a_failed_sparse_refit_never_stops_the_verdict(monkeypatch, fail):
+    """Found by the toolbox-generator benchmark: a sparse refit that left the model's domain
+    (CVODES mxstep) raised out of Discovery.fit after the verdict was reached."""
+    from samara_ctrl.discovery import sparse
+    from samara_ctrl.discovery.problem import DiscoveryError
+    real = sparse.sparse_correction
+
+    def flaky(flights, params, eq, **kw):
+        if eq in fail:
+            raise DiscoveryError("CVODES failed on the refit")
+        return real(flights, params, eq, **kw)
+
+    monkeypatch.setattr(sparse, "sparse_correction", flaky)
+    d = Discovery("norberg").fit(pitch_damped_flights())
+    assert d.verdict_ != "explained" and d.effect_ == "none"
+    corr = d.report()["correction"]
+    if len(fail) == 3:
+        assert "terms" not in corr and "pitch: CVODES failed" in corr["error"]
+    else:
+        assert corr["tried"]["pitch"] == {"error": "CVODES failed on the refit"}
+        assert corr["equation"] != "pitch"
