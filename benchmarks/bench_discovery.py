@@ -38,7 +38,7 @@ def main(argv=None):
            [math.radians(10), 0.5, 8 * 2 * math.pi, -1.0]]
     conf = {(h, n): 0 for h in effects for n in effects}
     by_noise = {nz: [0, 0] for nz in noises}
-    times, shrink = [], {e: [] for e in effects}
+    times, shrink, equivalent = [], {e: [] for e in effects}, [0]
     cases = list(itertools.product(specimens, effects, noises, drops))
     for k, (sp, eff, nz, drop) in enumerate(cases):
         seed0 = 10 * k
@@ -49,6 +49,11 @@ def main(argv=None):
         times.append(time.perf_counter() - t0)
         r = d.report()
         conf[(eff, r["effect"])] += 1
+        # a name the report gives as exactly equivalent to the hidden effect is not false
+        equiv = {e for q in r.get("equivalences") or [] if eff in q.get("effects", [])
+                 for e in q["effects"]}
+        if r["effect"] != eff and r["effect"] in equiv:
+            equivalent[0] += 1
         by_noise[nz][0] += r["effect"] == eff
         by_noise[nz][1] += 1
         if r["gap_vs_truth"] and eff != "none" and r["effect"] == eff:
@@ -63,7 +68,9 @@ def main(argv=None):
     named = sum(conf[(h, n)] for h in effects for n in effects if n != "none")
     false = sum(conf[(h, n)] for h in effects for n in effects if n != "none" and n != h)
     print(f"\nfalse-discovery rate: {false}/{named} = {false / max(named, 1):.3f} "
-          f"(named an effect that was not the hidden one)")
+          f"(named an effect that was not the hidden one); of them {equivalent[0]} reported "
+          f"as exactly equivalent to it (v0 bias = updraft), so "
+          f"{false - equivalent[0]}/{named} wrong")
     print(f"false discoveries on 'none' data: "
           f"{sum(conf[('none', n)] for n in effects if n != 'none')}")
     for nz, (ok, tot) in by_noise.items():
@@ -73,7 +80,7 @@ def main(argv=None):
         if v:
             print(f"  {e:12s} {statistics.median(v):8.1f} / {min(v):.1f}")
     print(f"run time per dataset: median {statistics.median(times):.1f} s, max {max(times):.1f} s "
-          f"(6 candidates, 3 flights of 1.5 s at 100 Hz)")
+          f"({len(effects) - 1} candidates, 3 flights of 1.5 s at 100 Hz)")
     return 0
 
 
