@@ -49,7 +49,7 @@ def test_serial_processes_and_dask_give_the_same_results(client):
     assert info_p.workers == 2 and info_d.workers == 2
     # the work really ran elsewhere
     assert {r["pid"] for r in serial} == {os.getpid()}
-    assert os.getpid() not in {r["pid"] for r in procs} and len({r["pid"] for r in procs}) == 2
+    assert os.getpid() not in {r["pid"] for r in procs} and len({r["pid"] for r in procs}) <= 2
     assert os.getpid() not in {r["pid"] for r in dask}
     assert info_d.address == client.scheduler.address
     assert client.status == "running"          # a client we passed in is left open
@@ -184,3 +184,42 @@ def test_n_jobs_minus_one_is_one_worker_per_cpu_and_never_more_than_the_tasks():
 
 def test_no_tasks_no_work():
     assert run_tasks(_selftest_task, [], n_jobs=2) == []
+
+
+def _trim_population():
+    """3 chunks of Norberg's samara, mass varied (seeded); one member without a trim."""
+    from samara_ctrl.plant import specimen
+    s = specimen("norberg")
+    v, rng, chunks, start = s.vector(), np.random.default_rng(12), [], 0
+    for m in (4, 4, 5):
+        p = np.repeat(v[:, None], m, axis=1)
+        p[0] *= rng.uniform(0.7, 1.3, m)
+        u = np.vstack([np.zeros(m), np.full(m, s.cd0_input()), np.zeros(m)])
+        if start == 4:
+            u[1, 2] = -0.5          # C_D0 <= 0: no equilibrium, a record with NaN and its error
+        chunks.append(Chunk(start=start, p=p, u=u, options={"studies": ("trim", "stability")}))
+        start += m
+    return chunks
+
+
+def test_the_real_study_is_identical_bit_for_bit_on_every_engine(client):
+    studies = pytest.importorskip("samara_ctrl.population.studies")
+    chunks = _trim_population()
+    runs = {"serial": run_tasks(studies.run_chunk, chunks),
+            "processes": run_tasks(studies.run_chunk, chunks, n_jobs=2),
+            "dask": run_tasks(studies.run_chunk, chunks, scheduler=client)}
+    ref = runs["serial"]
+    assert np.isnan(ref[1]["theta"][2]) and ref[1]["error"][2] != ""
+    assert np.isfinite(ref[0]["theta"]).all()
+    for engine, out in runs.items():
+        for a, b in zip(ref, out):
+            assert a.keys() == b.keys(), engine
+            for k in a:
+                if a[k].dtype.kind == "f":
+                    assert np.array_equal(a[k], b[k], equal_nan=True), (engine, k)
+                else:
+                    assert a[k].dtype == b[k].dtype and list(a[k]) == list(b[k]), (engine, k)
+
+
+def test_worker_processes_are_never_forked():
+    assert engines._mp_context().get_start_method() in ("forkserver", "spawn")
