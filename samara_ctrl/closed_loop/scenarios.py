@@ -229,7 +229,8 @@ def _peak_dev(res, trim):
 
 
 def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | None = None,
-                 t_end: float = 4.0, dt: float = 0.02, solver=None) -> dict:
+                 t_end: float = 4.0, dt: float = 0.02, solver=None, gust=None,
+                 n_nodes: int | None = None) -> dict:
     """Run one scenario and evaluate its criteria.
 
     Parameters
@@ -248,6 +249,14 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         Sample time (s).
     solver : str, optional
         MPC solver; only with ``controller="mpc"``.
+    gust : Gust or callable, optional
+        Vertical wind ``w(t)`` (m/s, positive up) replacing the scenario's
+        default disturbance (the 1-cos gust of ``gust``, still air for the
+        steps), e.g. a seeded :func:`~samara_ctrl.closed_loop.dryden_turbulence`.
+        The criteria are unchanged; for ``gust`` the open-loop comparison
+        flies through the same wind.
+    n_nodes : int, optional
+        Quadrature nodes of the plant (default the model's).
 
     Raises
     ------
@@ -260,7 +269,9 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     Returns
     -------
     dict
-        ``result`` (ClosedLoopResult) and ``metrics`` (JSON-ready): at least
+        ``result`` (ClosedLoopResult), ``controller`` (the controller that
+        flew, e.g. an LQRController with its ``margins()``) and ``metrics``
+        (JSON-ready): at least
         ``settled``, ``settling_time``, ``overshoot``, ``steady_error``,
         ``peak_deviation``, ``input_limit_violation``, ``fallbacks`` and
         ``solve_time_ms`` (``median``, ``p99``, ``max``).
@@ -272,12 +283,13 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         raise InputError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}")
     if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > T_CHECK):
         raise InputError(f"--t-end must be > {T_CHECK} s for the scenario criteria, got {t_end!r}")
-    cplant = controlled_plant(spec)
-    tr = do_trim(cplant.params)
+    cplant = controlled_plant(spec) if n_nodes is None else controlled_plant(spec, n_nodes=n_nodes)
+    tr = do_trim(cplant.params, n_nodes=cplant.n_nodes)
     loop = loop or DEFAULT_LOOP[scenario]
     check_scenario_loop(scenario, loop)                              # before any trim
     ref, target = scenario_reference(scenario, cplant, tr, loop)     # raises before simulating
-    gust = gust_one_minus_cos(T_STEP, 0.4, 0.5) if scenario == "gust" else no_gust()
+    if gust is None:
+        gust = gust_one_minus_cos(T_STEP, 0.4, 0.5) if scenario == "gust" else no_gust()
     ctrl = make_controller(controller, cplant, loop, tr, dt=dt, solver=solver)
     if hasattr(ctrl, "target"):          # solve the reference trims before the clock runs
         ctrl.target(target)
@@ -316,7 +328,7 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
                              "v0": float(abs(x[3, -1] - tr.v0))},
         })
         metrics["criteria_hold"] = bool(beats and metrics["input_limit_violation"] == 0.0)
-        return {"result": res, "metrics": metrics, "open_loop": ol}
+        return {"result": res, "metrics": metrics, "open_loop": ol, "controller": ctrl}
     if scenario == "pitch-step":
         y, y0, y1, tol, scale = x[0], tr.theta, target[0], PITCH_TOL, 180 / math.pi
         unit = "deg"
@@ -337,4 +349,4 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         "tolerance": tol * scale,
     })
     metrics["criteria_hold"] = bool(hold and metrics["input_limit_violation"] == 0.0)
-    return {"result": res, "metrics": metrics}
+    return {"result": res, "metrics": metrics, "controller": ctrl}
