@@ -64,6 +64,10 @@ def _as_number(where: str, key: str, val) -> float:
     return out
 
 
+#: Parameters that must be > 0, with their units (also checked column-wise by populations).
+POSITIVE = (("mass", "kg"), ("radius", "m"), ("chord", "m"), ("f", ""), ("rho", "kg/m^3"),
+            ("g", "m/s^2"))
+
 #: Keys a specimen TOML file may carry at top level (required ones first).
 SPECIMEN_KEYS = {
     "required": ("name", "mass", "radius", "chord", "f", "cd0"),
@@ -153,8 +157,7 @@ class SamaraParams(JSONResult):
             if fl.name in ("name", "source"):
                 continue
             object.__setattr__(self, fl.name, _as_number(where, fl.name, getattr(self, fl.name)))
-        for key, unit in (("mass", "kg"), ("radius", "m"), ("chord", "m"), ("f", ""),
-                          ("rho", "kg/m^3"), ("g", "m/s^2")):
+        for key, unit in POSITIVE:
             if getattr(self, key) <= 0:
                 raise SpecimenError(
                     f"{where}: {key!r} must be > 0{' ' + unit if unit else ''}, "

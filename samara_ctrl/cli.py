@@ -15,6 +15,8 @@ import sys
 from samara_ctrl.errors import SamaraError
 from samara_ctrl.output_files import atomic_write, check_outputs, save_figure
 
+from .cli_args import _deg, _positive, _sigma, _x0
+
 EXIT_ERROR = 1
 #: Exit status of a command that ran but whose verdict is negative: a closed loop whose
 #: criteria fail, a report of an unstable equilibrium.
@@ -37,43 +39,6 @@ def _version() -> str:
 def _specimen(arg):
     from samara_ctrl.plant import specimen
     return specimen(arg)
-
-
-def _deg(arg: str) -> float:
-    try:
-        val = float(arg)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of degrees, got {arg!r}") from None
-    if not math.isfinite(val):
-        raise argparse.ArgumentTypeError(f"expected a finite number of degrees, got {arg!r}")
-    if not -90.0 < val < 90.0:
-        raise argparse.ArgumentTypeError(f"psi must be in (-90, 90) deg, got {arg} deg")
-    return val
-
-
-def _positive(arg: str) -> float:
-    try:
-        val = float(arg)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {arg!r}") from None
-    if not (math.isfinite(val) and val > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {arg!r}")
-    return val
-
-
-def _x0(arg: str):
-    parts = arg.split(",")
-    if len(parts) != 4:
-        raise argparse.ArgumentTypeError(
-            f"--x0 needs 4 comma-separated SI values THETA,THETA_DOT,PHI_DOT,V0 "
-            f"(rad, rad/s, rad/s, m/s), got {arg!r}")
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--x0 values must be numbers, got {arg!r}") from None
-    if not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"--x0 values must be finite, got {arg!r}")
-    return vals
 
 
 def _fmt_matrix(name, M, rows, cols):
@@ -294,24 +259,6 @@ def cmd_closed_loop(args):
     return 0 if m["criteria_hold"] else EXIT_VERDICT
 
 
-def _sigma(text):
-    out = {}
-    for part in text.split(","):
-        name, eq, val = part.partition("=")
-        name = name.strip()
-        if not eq or name not in ("theta", "phi_dot", "v0"):
-            raise argparse.ArgumentTypeError(
-                f"{part!r}: expected CHANNEL=REL with CHANNEL one of theta, phi_dot, v0")
-        try:
-            v = float(val)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{part!r}: {val!r} is not a number") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{part!r}: the relative noise must be > 0")
-        out[name] = v
-    return out
-
-
 def cmd_discover(args):
     from samara_ctrl.discovery import Discovery
     from samara_ctrl.flightdata import read_data_csv
@@ -487,6 +434,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _force(sp)
     sp.set_defaults(func=cmd_discover)
+    from . import cli_population          # the study commands live in their own modules
+    cli_population.add_parser(sub)
     return parser
 
 

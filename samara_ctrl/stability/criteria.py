@@ -180,10 +180,27 @@ class Criterion(JSONResult):
                    float(margin / scale), role, applies, "" if applies else PSI0_NOTE)
 
 
-def _stations(params, n_nodes: int) -> np.ndarray:
-    """Gauss-Legendre blade stations ``chi = r / R`` on ``[r0, rf]``."""
+def stations(r0, rf, n_nodes: int) -> np.ndarray:
+    """Gauss-Legendre blade stations ``chi = r / R`` on ``[r0, rf]``.
+
+    Parameters
+    ----------
+    r0, rf : float or ndarray, shape (N,)
+        Root and tip stations (fractions of the radius).
+    n_nodes : int
+        Number of stations.
+
+    Returns
+    -------
+    ndarray, shape (n_nodes,) or (n_nodes, N)
+    """
     xi, _ = np.polynomial.legendre.leggauss(n_nodes)
-    return params.r0 + 0.5 * (params.rf - params.r0) * (xi + 1.0)
+    xi = xi if np.ndim(r0) == 0 else xi[:, None]
+    return r0 + 0.5 * (rf - r0) * (xi + 1.0)
+
+
+def _stations(params, n_nodes: int) -> np.ndarray:
+    return stations(params.r0, params.rf, n_nodes)
 
 
 def cd0_bounds(tr, n_nodes: int) -> dict:
