@@ -1,7 +1,7 @@
 """Simulation of the samara model: the one home of CasADi's CVODES integrator.
 
 Every integration in samara-ctrl is built here, by :func:`cvodes` (the only
-place ``ca.integrator`` is called), in three shapes:
+place ``ca.integrator`` is called), in four shapes:
 
 :func:`integrator`
     the plain model over an output grid with constant inputs, plus the
@@ -14,6 +14,9 @@ place ``ca.integrator`` is called), in three shapes:
     one sample interval of any right-hand side ``f(x, u, p)`` with
     zero-order-hold commands and a wind ramped linearly across the interval
     (used by the sampled-data closed loop).
+:func:`integrator_map`
+    the plain model from many initial states in one CasADi ``map`` over
+    threads (used by the release-basin map).
 
 CVODES runs the one model's right-hand side (BDF, Newton iterations on the
 exact AD Jacobian).  For :func:`integrator` and :func:`simulate` the
@@ -43,7 +46,8 @@ from samara_ctrl._checks import real
 from samara_ctrl.errors import InputError, SolverError
 
 __all__ = ["SimulationError", "simulate", "simulate_arrays", "SimulationArrays", "integrator",
-           "model_library", "sensitivity_integrator", "zoh_integrator", "cvodes", "default_points"]
+           "integrator_map", "model_library", "sensitivity_integrator", "zoh_integrator", "cvodes",
+           "default_points"]
 
 #: Compiler flags of the compiled simulation library (:func:`model_library`).
 SIM_CFLAGS = "-O1"
@@ -56,7 +60,7 @@ class SimulationError(SolverError):
 
 
 def cvodes(name: str, dae, grid, *, t0: float = 0.0, rtol: float = 1e-8,
-           atol: float = 1e-10, max_num_steps: int = 200000) -> ca.Function:
+           atol: float = 1e-10, max_num_steps: int = 200000, options=None) -> ca.Function:
     """Build a CasADi CVODES integrator (the one place it is constructed).
 
     Parameters
@@ -76,6 +80,8 @@ def cvodes(name: str, dae, grid, *, t0: float = 0.0, rtol: float = 1e-8,
         CVODES tolerances.
     max_num_steps : int, optional
         CVODES step limit per output interval.
+    options : dict, optional
+        Further CasADi integrator options (e.g. ``disable_internal_warnings``).
 
     Returns
     -------
@@ -83,7 +89,8 @@ def cvodes(name: str, dae, grid, *, t0: float = 0.0, rtol: float = 1e-8,
         ``F(x0=..., p=...) -> {"xf": states at every grid time}``.
     """
     return ca.integrator(name, "cvodes", dae, float(t0), [float(g) for g in grid],
-                         {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps)})
+                         {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
+                          **(options or {})})
 
 
 def _model_ode(n_nodes, with_position):
@@ -194,6 +201,63 @@ def integrator(grid: tuple, *, n_nodes: int = DEFAULT_NODES, with_position: bool
     X = ca.horzcat(x0, F(x0=x0, p=upm)["xf"])
     Y = H(ca.horzcat(X, ca.repmat(x0, 1, rows - n)), upm[:nu], upm[nu:])[:, :n]
     return ca.Function("samara_sim", [x0, upm], [X, Y], ["x0", "up"], ["X", "Y"])
+
+
+@functools.lru_cache(maxsize=32)
+def integrator_map(grid: tuple, n: int, *, with_position: bool = True,
+                   n_nodes: int = DEFAULT_NODES, rtol: float = 1e-8, atol: float = 1e-10,
+                   n_threads: int = 2, max_num_steps: int = 20000,
+                   compiled: bool = True) -> ca.Function:
+    """Cached CVODES run of the model from ``n`` initial states at once (a CasADi ``map``).
+
+    Parameters
+    ----------
+    grid : tuple of float
+        Output times (s), increasing; the first is the initial time.
+    n : int
+        Number of initial states per call, >= 1.
+    with_position : bool, optional
+        Include the ``phi`` and ``z`` states (default True).
+    n_nodes : int, optional
+        Quadrature node count.
+    rtol, atol : float, optional
+        CVODES tolerances (default 1e-8, 1e-10, as :func:`simulate`).
+    n_threads : int, optional
+        Threads of the map; lowered to the largest divisor of ``n`` not above
+        it, so that the result is one CasADi ``ThreadMap`` that writes into
+        the caller's buffer.
+    max_num_steps : int, optional
+        CVODES step limit per output interval.
+    compiled : bool, optional
+        The compiled model functions of :func:`model_library` (default).
+
+    Returns
+    -------
+    casadi.Function
+        ``M(x0=[nx x n], p=[up x n]) -> {"xf": [nx x len(grid) n]}``: state
+        ``j``'s trajectory at every grid time (the first is ``x0``) in
+        columns ``j len(grid) ...``; ``up = [u; p]`` per column as
+        :func:`integrator`.  The same CVODES run as :func:`simulate_arrays`
+        on that grid, one CasADi call for all ``n``.
+
+    Notes
+    -----
+    A state whose integration fails (CVODES gives up, e.g. past the
+    ``|theta| = 90 deg`` singularity) raises inside its thread: CasADi
+    prints a warning, and that state's columns from the failing output time
+    on, and those of the states after it in the same thread, are left
+    unwritten.  Call through :meth:`casadi.Function.buffer` with the result
+    filled with NaN, and run the unfinished states again with ``n_threads``
+    equal to their number (each then alone in its thread): what stays NaN
+    is the failure.
+    """
+    grid = np.asarray(grid, dtype=float)
+    n = int(real("n", n, ge=1, integer=True, what="integrator_map"))
+    top = min(int(real("n_threads", n_threads, ge=1, integer=True, what="integrator_map")), n)
+    dae, _ = model_library(n_nodes, with_position, compiled)
+    F = cvodes("samara_cvodes", dae, grid, t0=grid[0], rtol=rtol, atol=atol,
+               max_num_steps=max_num_steps, options={"disable_internal_warnings": True})
+    return F.map(n, "thread", max(d for d in range(1, top + 1) if n % d == 0))
 
 
 @functools.lru_cache(maxsize=64)
