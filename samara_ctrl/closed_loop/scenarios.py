@@ -106,7 +106,8 @@ class OpenLoop:
         return self.u[:2].copy()
 
 
-def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, solver=None):
+def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, solver=None,
+                    mpc_options: dict | None = None):
     """Build ``open``, ``lqr`` or ``mpc`` for ``loop``.
 
     The feedback controllers refuse an actuator box that excludes the trim
@@ -127,6 +128,10 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
     solver : str, optional
         MPC solver (see :data:`samara_ctrl.controllers.SOLVERS`); only
         for ``kind="mpc"``.
+    mpc_options : dict, optional
+        More :class:`~samara_ctrl.controllers.MPCController` options (problem
+        fields or solver settings, e.g. ``{"codegen": False}``); only for
+        ``kind="mpc"``.
 
     Returns
     -------
@@ -143,7 +148,7 @@ def make_controller(kind: str, cplant, loop: str, trim, *, dt: float = 0.02, sol
         return design_lqr(cplant, loop, dt=dt, trim=trim)
     if kind == "mpc":
         from samara_ctrl.controllers import MPCController
-        kw = {} if solver is None else {"solver": solver}
+        kw = dict(mpc_options or {}, **({} if solver is None else {"solver": solver}))
         return MPCController(cplant, loop, dt=dt, trim=trim, **kw)
     raise InputError(f"unknown controller {kind!r}; use 'open', 'lqr' or 'mpc'")
 
@@ -230,7 +235,7 @@ def _peak_dev(res, trim):
 
 def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | None = None,
                  t_end: float = 4.0, dt: float = 0.02, solver=None, gust=None,
-                 n_nodes: int | None = None) -> dict:
+                 n_nodes: int | None = None, mpc_options: dict | None = None) -> dict:
     """Run one scenario and evaluate its criteria.
 
     Parameters
@@ -257,6 +262,9 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         flies through the same wind.
     n_nodes : int, optional
         Quadrature nodes of the plant (default the model's).
+    mpc_options : dict, optional
+        More MPC options (see :func:`make_controller`); only with
+        ``controller="mpc"``.
 
     Raises
     ------
@@ -290,7 +298,8 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     ref, target = scenario_reference(scenario, cplant, tr, loop)     # raises before simulating
     if gust is None:
         gust = gust_one_minus_cos(T_STEP, 0.4, 0.5) if scenario == "gust" else no_gust()
-    ctrl = make_controller(controller, cplant, loop, tr, dt=dt, solver=solver)
+    ctrl = make_controller(controller, cplant, loop, tr, dt=dt, solver=solver,
+                           mpc_options=mpc_options)
     if hasattr(ctrl, "target"):          # solve the reference trims before the clock runs
         ctrl.target(target)
     res = simulate_closed_loop(cplant, ctrl, t_end, dt=dt, trim=tr, gust=gust, reference=ref)

@@ -33,6 +33,11 @@ studies, so every key is named for this study and the others are ignored):
     Run length (s, > 2, default 4) and sample time (s, > 0, default 0.02).
 ``mpc_solver``
     MPC solver (:data:`samara_ctrl.controllers.SOLVERS`; default the MPC's).
+``mpc_options``
+    More :class:`~samara_ctrl.controllers.MPCController` options (default
+    ``{"codegen": False}``: every member is its own model, and compiling
+    its prediction model costs ~10-15 s and one cached library per member,
+    against ~1 s of CasADi's virtual machine over a 4 s run).
 ``margins``
     Write the LQR's loop margins (default True; about 20-60 ms a design).
 
@@ -67,7 +72,8 @@ CONTROLLERS = ("open", "lqr", "mpc")
 #: Option defaults.
 DEFAULTS = {"controllers": ("lqr",), "scenarios": ("heave-step", "gust"), "gust_sigma": 0.3,
             "gust_length_scale": 5.0, "gust_in": ("gust",), "closed_loop_t_end": 4.0,
-            "closed_loop_dt": 0.02, "mpc_solver": None, "margins": True}
+            "closed_loop_dt": 0.02, "mpc_solver": None, "mpc_options": {"codegen": False},
+            "margins": True}
 #: The :meth:`Chunk.rng` stream of the gust seeds.
 RNG_STREAM = 2
 #: Per combination: field, unit, description.
@@ -154,6 +160,19 @@ def _settings(options: dict) -> dict:
             raise InputError(f"closed-loop option 'mpc_solver' must be one of "
                              f"{', '.join(SOLVERS)}, got {solver!r}")
     s["mpc_solver"] = solver
+    mpc = options.get("mpc_options", DEFAULTS["mpc_options"])
+    if not isinstance(mpc, dict):
+        raise InputError(f"closed-loop option 'mpc_options' must be a dict of MPCController "
+                         f"options, got {mpc!r}")
+    from samara_ctrl.controllers.ocp import split_options
+    try:
+        split_options(mpc)
+    except SamaraError as exc:
+        raise InputError(f"closed-loop option 'mpc_options': {exc}") from None
+    if "solver" in mpc:
+        raise InputError("closed-loop option 'mpc_options' must not set 'solver'; use the "
+                         "'mpc_solver' option")
+    s["mpc_options"] = dict(mpc)
     margins = options.get("margins", DEFAULTS["margins"])
     if not isinstance(margins, bool):
         raise InputError(f"closed-loop option 'margins' must be True or False, got {margins!r}")
@@ -354,7 +373,8 @@ class ClosedLoopStudy(Study):
                         out = run_scenario(params, sc, c, t_end=t_end, dt=dt,
                                            solver=s["mpc_solver"] if c == "mpc" else None,
                                            gust=gust if sc in s["gust_in"] else None,
-                                           n_nodes=chunk.n_nodes)
+                                           n_nodes=chunk.n_nodes,
+                                           mpc_options=s["mpc_options"] if c == "mpc" else None)
                         rec = scenario_record(out, limits, margins=c == "lqr" and s["margins"])
                     except (SamaraError, RuntimeError, np.linalg.LinAlgError) as exc:
                         errs.append(f"closed-loop {c}/{sc}: {exc}")

@@ -202,6 +202,19 @@ def test_closed_loop_combination_error_names_controller_and_scenario(monkeypatch
     assert math.isnan(out.columns["cl_lqr_gust_peak_dev_theta_deg"][0])
 
 
+def test_closed_loop_mpc_record_agrees_with_run_scenario():
+    from samara_ctrl.closed_loop import run_scenario
+
+    p, u = SP.vector()[:, None], np.array([[0.0], [SP.cd0], [0.0]])
+    out, _ = run("closed-loop", p, u, controllers=("mpc",), scenarios=("heave-step",))
+    assert out.errors == [""]
+    assert not any("margin" in k for k in out.columns)
+    m = run_scenario(SP, "heave-step", "mpc", mpc_options={"codegen": False})["metrics"]
+    assert out.columns["cl_mpc_heave_step_criteria_hold"][0] == m["criteria_hold"]
+    assert out.columns["cl_mpc_heave_step_peak_dev_v0"][0] == m["peak_deviation"]["v0"]
+    assert out.columns["cl_mpc_heave_step_fallbacks"][0] == m["fallbacks"]
+
+
 def test_closed_loop_columns_follow_the_options():
     study = get_study("closed-loop")
     names = [c.name for c in study.columns]
@@ -250,6 +263,8 @@ def test_records_do_not_depend_on_the_chunking():
     ("closed-loop", {"gust_in": ("storm",)}, ["'gust_in'", "storm"]),
     ("closed-loop", {"mpc_solver": "magic"}, ["'mpc_solver'", "magic", "ipopt"]),
     ("closed-loop", {"controllers": ()}, ["'controllers'", "at least one"]),
+    ("closed-loop", {"mpc_options": {"horizonx": 3}}, ["'mpc_options'", "horizonx"]),
+    ("closed-loop", {"margins": "yes"}, ["'margins'", "True or False"]),
 ])
 def test_bad_options_are_refused_naming_the_option(study, options, words):
     s = get_study(study)
