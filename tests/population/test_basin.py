@@ -54,7 +54,10 @@ def test_a_cell_is_the_transient_of_simulate_arrays(small_map):
     i, j = 1, 2
     t, X = bm.trajectory(i, j)
     x0 = np.concatenate([bm.release_state(i, j), [0.0, 0.0]])
-    ref = simulate_arrays("norberg", x0=x0, t_eval=t, with_position=True)
+    s = bm.settings
+    ref = simulate_arrays("norberg", x0=x0, t_eval=t, with_position=True, rtol=s["rtol"],
+                          atol=s["atol"])
+    assert (s["rtol"], s["atol"]) == (1e-6, 1e-8)        # the map's default tolerances
     assert np.abs(X - ref.states).max() < 1e-8
     # the cell's numbers from that transient, by the rules of the docstring
     xs = np.array([bm.trim[k] for k in ("theta", "theta_dot", "phi_dot", "v0")])

@@ -1,14 +1,15 @@
-"""The figure of a release-basin map (:meth:`samara_ctrl.population.basin.BasinMap.plot`)."""
+"""The files of a release-basin map: its CSV table and its figure (``BasinMap.to_csv``, ``.plot``)."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from .basin import AUTOROTATES, AXES
 
-__all__ = ["plot_basin"]
+__all__ = ["plot_basin", "write_basin_csv"]
 
 #: Colours of the classes, in the order of ``CLASS_NAMES``.
 COLOURS = ("#2a9d8f", "#e76f51", "#8d99ae")
@@ -81,3 +82,36 @@ def _trim_value(trim: dict, axis: str) -> float:
     k = AXES[axis][0]
     v = trim[("theta", "theta_dot", "phi_dot", "v0")[k]]
     return math.degrees(v) if axis == "theta0_deg" else v
+
+
+def write_basin_csv(bm, path):
+    """Write one row per release state of ``bm``: the four release values, class and results.
+
+    Parameters
+    ----------
+    bm : BasinMap
+        The map.
+    path : path-like
+        The CSV file (written atomically).
+
+    Returns
+    -------
+    Path
+    """
+    import csv
+
+    from samara_ctrl.output_files import atomic_write
+    with atomic_write(path, newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow([*AXES, "class", "code", "time_to_autorotation_s", "height_lost_m",
+                     "peak_descent_speed_m_s", "tumble_time_s", "failed"])
+        for i, yv in enumerate(bm.y):
+            for j, xv in enumerate(bm.x):
+                vals = {**bm.fixed, bm.axes[0]: xv, bm.axes[1]: yv}
+                num = [bm.time_to_autorotation[i, j], bm.height_lost[i, j],
+                       bm.peak_descent_speed[i, j], bm.tumble_time[i, j]]
+                wr.writerow([f"{vals[a]:.10g}" for a in AXES]
+                            + [bm.class_names[bm.code[i, j]], int(bm.code[i, j])]
+                            + ["" if not np.isfinite(v) else f"{v:.6g}" for v in num]
+                            + [int(bm.failed[i, j])])
+    return Path(path)
