@@ -346,13 +346,8 @@ class ClosedLoopStudy(Study):
         m = len(chunk)
         # run_scenario flies the default actuators: their box is the same for every member
         limits = box_limits(controlled_plant(n_nodes=chunk.n_nodes))
-        cols = {}
-        for c in s["controllers"]:
-            for sc in s["scenarios"]:
-                pre = combination_prefix(c, sc)
-                for f, unit, _ in _FIELDS + _MARGIN_FIELDS:
-                    cols[pre + f] = np.zeros(m, dtype=bool) if unit == "bool" else np.full(m, np.nan)
-        cols = {col.name: cols[col.name] for col in self.columns_for(chunk.options)}
+        cols = {col.name: np.zeros(m, dtype=bool) if col.unit == "bool" else np.full(m, np.nan)
+                for col in self.columns_for(chunk.options)}
         errors = [""] * m
         t_end, dt = s["closed_loop_t_end"], s["closed_loop_dt"]
         for j in range(m):
