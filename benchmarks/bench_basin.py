@@ -1,13 +1,14 @@
 """The release-basin map (issue #12): prints measured figures, asserts nothing.
 
 A 100 x 100 map of Norberg's samara (theta0 x phi_dot0, released with
-theta_dot0 = v0 = 0, 3 s each, 1 ms output spacing, rtol 1e-8, atol 1e-10)
+theta_dot0 = v0 = 0, 3 s each, 1 ms output spacing, the map's default
+tolerances rtol 1e-6, atol 1e-8)
 through :func:`samara_ctrl.population.basin.basin` -- chunks of one CasADi
 ``map`` over CVODES on the machine's threads -- against the obvious
 baseline in the same process: a Python loop of ``simulate_arrays`` (with
-the position states, on the same output times) over a sample of the same
-release states, scaled to the whole grid.  The baseline integrates only;
-the map also classifies.
+the position states, on the same output times and tolerances) over a sample
+of the same release states, scaled to the whole grid.  The baseline
+integrates only; the map also classifies.
 
 Target: the 100 x 100 map in <= 30 s wall on this 2-core machine.
 
@@ -54,9 +55,10 @@ def main(argv=None):
     bm = basin(p, n=(args.n, args.n), t_end=args.t_end, n_jobs=args.jobs)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     print(f"basin {args.n} x {args.n} = {n_states} release states, {args.t_end:g} s each "
-          f"({bm.settings['dt'] * 1e3:g} ms output spacing):")
-    print(f"  wall {wall:.2f} s, CPU {cpu:.2f} s (all threads); per state {wall / n_states * 1e3:.3f}"
-          f" ms wall, {cpu / n_states * 1e3:.3f} ms CPU")
+          f"({bm.settings['dt'] * 1e3:g} ms output spacing, rtol {bm.settings['rtol']:g}, atol "
+          f"{bm.settings['atol']:g}, {args.jobs or 'all CPU'} thread(s)):")
+    print(f"  wall {wall:.2f} s, CPU {cpu:.2f} s (all threads); per state "
+          f"{wall / n_states * 1e3:.3f} ms wall, {cpu / n_states * 1e3:.3f} ms CPU")
     print(f"  classes: {bm.counts}")
     ta = bm.time_to_autorotation[np.isfinite(bm.time_to_autorotation)]
     if ta.size:
@@ -68,22 +70,23 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     cells = rng.choice(n_states, size=min(args.baseline, n_states), replace=False)
     t = np.linspace(0.0, args.t_end, int(round(args.t_end / bm.settings["dt"])) + 1)
-    simulate_arrays(p, x0=np.zeros(6), t_eval=t, with_position=True)   # warm
+    tol = dict(rtol=bm.settings["rtol"], atol=bm.settings["atol"])
+    simulate_arrays(p, x0=np.zeros(6), t_eval=t, with_position=True, **tol)   # warm
     w0, c0 = time.perf_counter(), time.process_time()
     fails = 0
     for k in cells:
         x0 = np.concatenate([bm.release_state(k // args.n, k % args.n), [0.0, 0.0]])
         try:
-            simulate_arrays(p, x0=x0, t_eval=t, with_position=True)
+            simulate_arrays(p, x0=x0, t_eval=t, with_position=True, **tol)
         except Exception:                                # noqa: BLE001 - counted, as the map does
             fails += 1
     bw, bc = time.perf_counter() - w0, time.process_time() - c0
     scale = n_states / cells.size
-    print(f"baseline: Python loop of simulate_arrays over {cells.size} of the states "
-          f"({fails} failed): {bw:.2f} s wall, {bc:.2f} s CPU -> {bw * scale:.1f} s wall, "
-          f"{bc * scale:.1f} s CPU scaled to {n_states}")
-    print(f"  per state {bw / cells.size * 1e3:.3f} ms wall; map speed-up {bw * scale / wall:.2f}x "
-          f"wall, {bc * scale / cpu:.2f}x CPU")
+    print(f"baseline: Python loop of simulate_arrays (same tolerances) over {cells.size} of "
+          f"the states ({fails} failed): {bw:.2f} s wall, {bc:.2f} s CPU -> "
+          f"{bw * scale:.1f} s wall, {bc * scale:.1f} s CPU scaled to {n_states}")
+    print(f"  per state {bw / cells.size * 1e3:.3f} ms wall; map speed-up "
+          f"{bw * scale / wall:.2f}x wall, {bc * scale / cpu:.2f}x CPU")
 
     import matplotlib
     matplotlib.use("Agg")

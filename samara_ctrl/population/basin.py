@@ -460,7 +460,8 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
     limit = real("theta_limit_deg", theta_limit_deg, gt=0, lt=90, unit="deg", what="basin")
     tol = _check_tolerance(tolerance)
     chunk = int(real("chunk", chunk, ge=1, integer=True, what="basin"))
-    jobs = len(os.sched_getaffinity(0)) if n_jobs is None else int(
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    jobs = (cpus or 1) if n_jobs is None else int(
         real("n_jobs", n_jobs, ge=1, integer=True, what="basin"))
     p = as_params(spec)
     tr = trim(p, psi=psi, cd0=cd0, w=w)

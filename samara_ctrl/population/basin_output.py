@@ -1,4 +1,8 @@
-"""The files of a release-basin map: its CSV table and its figure (``BasinMap.to_csv``, ``.plot``)."""
+"""The files of a release-basin map: its CSV table and its figure.
+
+:meth:`BasinMap.to_csv <samara_ctrl.population.basin.BasinMap.to_csv>` and
+:meth:`BasinMap.plot <samara_ctrl.population.basin.BasinMap.plot>` call these.
+"""
 
 from __future__ import annotations
 
@@ -38,7 +42,7 @@ def plot_basin(bm, ax=None):
         from matplotlib.figure import Figure
         fig = Figure(figsize=(12.5, 5.6))
         ax, ax2 = fig.subplots(1, 2)
-        fig.subplots_adjust(left=0.07, right=0.97, bottom=0.2, top=0.87, wspace=0.22)
+        fig.subplots_adjust(left=0.07, right=0.97, bottom=0.19, top=0.87, wspace=0.22)
     else:
         fig, ax2 = ax.figure, None
     ta = np.ma.masked_invalid(bm.time_to_autorotation)
@@ -66,10 +70,15 @@ def plot_basin(bm, ax=None):
         a.set_ylabel(AXES[bm.axes[1]][2])
         if inside:
             a.plot([tx], [ty], marker="*", ms=14, color="gold", mec="k", ls="none")
+    in_slice = all(math.isclose(v, _trim_value(bm.trim, k), rel_tol=1e-9, abs_tol=1e-9)
+                   for k, v in bm.fixed.items())
+    label = "trim" if in_slice else "trim, projected (the fixed values differ)"
     handles.append(Line2D([], [], marker="*", ms=12, color="gold", mec="k", ls="none",
-                          label="trim" if inside else "trim (outside the map)"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4,
-              fontsize=9, frameon=False)
+                          label=label if inside else "trim (outside the map)"))
+    if ax2 is None:
+        ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.9)
+    else:
+        fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9, frameon=False)
     fixed = ", ".join(f"{k} = {v:.3g} {AXES[k][1]}" for k, v in bm.fixed.items())
     s = bm.settings
     fig.suptitle(f"Release basin of {bm.specimen!r}: psi = {math.degrees(s['psi']):.3g} "

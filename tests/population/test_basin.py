@@ -33,6 +33,10 @@ def test_released_at_the_trim_autorotates_at_once(norberg_trim):
     assert abs(bm.height_lost[1, 1]) < 1e-12
     assert bm.counts == {"autorotates": 9, "tumbles": 0, "doesn't settle": 0}
     assert abs(bm.peak_descent_speed[1, 1] + v0) < 1e-3        # it keeps falling at -v0*
+    from matplotlib.figure import Figure
+    ax = Figure().subplots()
+    bm.plot(ax)
+    assert "trim" in [t.get_text() for t in ax.get_legend().get_texts()]   # in this slice
 
 
 def test_tumbles_at_release_and_in_flight():
@@ -115,8 +119,9 @@ def test_result_object_json_csv_and_figure(small_map, tmp_path):
     ax = fig.axes[0]
     assert ax.get_xlabel() == "release pitch $\\theta_0$ (deg)"
     assert "(rad/s)" in ax.get_ylabel()
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert any(lab.startswith("tumbles") for lab in labels) and "trim" in labels
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(lab.startswith("tumbles") for lab in labels)
+    assert "trim, projected (the fixed values differ)" in labels      # released with v0 = 0
     assert "norberg" in fig._suptitle.get_text()
 
 
