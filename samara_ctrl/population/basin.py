@@ -59,7 +59,8 @@ AUTOROTATES, TUMBLES, NO_SETTLE = 0, 1, 2
 #: Neighbourhood of the trim: theta in deg (absolute), phi_dot and v0 relative to the trim's.
 DEFAULT_TOLERANCE = {"theta_deg": 2.0, "phi_dot": 0.05, "v0": 0.05}
 DEFAULT_THETA_LIMIT_DEG = 80.0
-#: Release states per CasADi call (the trajectories of one chunk are in memory at a time).
+#: Release states per CasADi call: one chunk's trajectories are in memory (37 MB for 3,001
+#: output times), and building a map costs about 1.3 ms per state (more for larger maps).
 DEFAULT_CHUNK = 256
 #: Unfinished states re-run per call, each in its own thread (a failure stays alone).
 _RETRY = 16

@@ -97,9 +97,12 @@ def test_a_failed_integration_is_classified_never_nan(capfd):
     assert bm.failed[0, 0] and bm.code[0, 0] == NO_SETTLE
     assert not bm.failed[0, 1] and not bm.failed[1, 1]
     assert any("CVODES failed" in n for n in bm.notes)
-    alone = basin("norberg", theta_limit_deg=89.9999, chunk=1, **kw)
-    assert np.array_equal(alone.height_lost, bm.height_lost, equal_nan=True)
-    assert np.array_equal(alone.code, bm.code)
+    for other in (basin("norberg", theta_limit_deg=89.9999, chunk=1, **kw),
+                  basin("norberg", theta_limit_deg=89.9999, chunk=4, n_jobs=2, **kw)):
+        assert np.array_equal(other.height_lost, bm.height_lost, equal_nan=True)
+        assert np.array_equal(other.time_to_autorotation, bm.time_to_autorotation,
+                              equal_nan=True)
+        assert np.array_equal(other.code, bm.code)
     assert np.isfinite(bm.height_lost).all() and np.isfinite(bm.peak_descent_speed).all()
     # past the (default) tumble limit before failing: tumbles
     tumbling = basin("norberg", **kw)
