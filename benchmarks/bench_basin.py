@@ -8,7 +8,8 @@ through :func:`samara_ctrl.population.basin.basin` -- chunks of one CasADi
 baseline in the same process: a Python loop of ``simulate_arrays`` (with
 the position states, on the same output times and tolerances) over a sample
 of the same release states, scaled to the whole grid.  The baseline
-integrates only; the map also classifies.
+integrates only; the map also classifies.  Then a 64 x 40 map on one and on two
+threads: the threads' gain needs a free core (note the load that ``uptime`` prints).
 
 Target: the 100 x 100 map in <= 30 s wall on this 2-core machine.
 
@@ -87,6 +88,13 @@ def main(argv=None):
           f"{bw * scale:.1f} s wall, {bc * scale:.1f} s CPU scaled to {n_states}")
     print(f"  per state {bw / cells.size * 1e3:.3f} ms wall; map speed-up "
           f"{bw * scale / wall:.2f}x wall, {bc * scale / cpu:.2f}x CPU")
+
+    sub = dict(n=(64, 40), t_end=args.t_end)            # 2,560 of the states: thread scaling
+    for jobs in (1, 2):
+        w0, c0 = time.perf_counter(), time.process_time()
+        basin(p, n_jobs=jobs, **sub)
+        print(f"  64 x 40 map on {jobs} thread(s): {time.perf_counter() - w0:.2f} s wall, "
+              f"{time.process_time() - c0:.2f} s CPU")
 
     import matplotlib
     matplotlib.use("Agg")
