@@ -303,10 +303,15 @@ def get_model(n_nodes: int = DEFAULT_NODES, with_position: bool = False) -> Sama
     return _build(n_nodes, with_position)
 
 
+#: Threads of a large batch map (:func:`parallel_map`); the population engines set 1 in
+#: their worker processes, which already share the cores.
+MAP_THREADS = 2
+
+
 def parallel_map(fun: ca.Function, n: int) -> ca.Function:
-    """Map ``fun`` over ``n`` columns; large batches run on two threads."""
-    if n >= 512:
-        return fun.map(n, "thread", 2)
+    """Map ``fun`` over ``n`` columns; large batches run on :data:`MAP_THREADS` threads."""
+    if n >= 512 and MAP_THREADS > 1:
+        return fun.map(n, "thread", MAP_THREADS)
     return fun.map(n, "serial")
 
 

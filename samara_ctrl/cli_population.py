@@ -99,7 +99,8 @@ def add_parser(sub) -> None:
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask scheduler (tcp://host:8786): run the chunks on that cluster")
     sp.add_argument("--chunk-size", type=_int(1), default=None, metavar="M",
-                    help="members per chunk (memory per worker is O(M)); default 4096")
+                    help="members per chunk (memory per worker is O(M)); default by study: "
+                         "4096 trim/stability, 64 transient, 4 closed-loop")
     sp.add_argument("--out", required=True, metavar="DIR",
                     help="folder for population.csv, the figures and summary.html")
     sp.add_argument("--scatter", default=None, metavar="X,Y",
@@ -123,7 +124,6 @@ def cmd_population(args) -> int:
         0 (errors of single members are counted in the summary, not fatal).
     """
     from samara_ctrl.population import Population, run_study, write_study
-    from samara_ctrl.population.chunk import DEFAULT_CHUNK
     from samara_ctrl.output_files import Manifest
     from samara_ctrl.population.outputs import TOOL, output_names
     from samara_ctrl.population.run import parse_studies
@@ -146,7 +146,7 @@ def cmd_population(args) -> int:
     Manifest(args.out, TOOL).check(output_names(scatter or True), inputs=inputs,
                                    force=args.force)
     res = run_study(pop, studies, options=_options(args.option), n_jobs=args.jobs,
-                    scheduler=args.scheduler, chunk_size=args.chunk_size or DEFAULT_CHUNK,
+                    scheduler=args.scheduler, chunk_size=args.chunk_size,
                     progress=not args.quiet)
     if scatter:
         for c in scatter:

@@ -9,7 +9,12 @@ them:
 * ``"processes"`` -- a pool of ``n_jobs`` local worker processes (the default
   when ``n_jobs > 1``, as in joblib), started with the ``forkserver`` method
   (``spawn`` where there is no forkserver), never ``fork``: CasADi and BLAS
-  keep threads that a forked child would inherit in an undefined state;
+  keep threads that a forked child would inherit in an undefined state.  The
+  pool is kept alive for the next call (:func:`shutdown_pools` stops it);
+
+Every worker process (pool or Dask) runs BLAS and the toolbox's CasADi maps on
+one thread, so that the workers, not threads inside each of them, share the
+cores.
 * ``"dask"`` -- the workers of a Dask cluster (the default when a
   ``scheduler`` is given: a ``dask.distributed.Client`` or an address such as
   ``"tcp://host:8786"``).
@@ -48,6 +53,7 @@ with a :class:`RuntimeWarning`.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import os
 import pickle
@@ -62,7 +68,7 @@ from dataclasses import dataclass
 
 from samara_ctrl.errors import InputError
 
-__all__ = ["run_tasks", "EngineInfo", "ENGINES", "CONNECT_TIMEOUT"]
+__all__ = ["run_tasks", "shutdown_pools", "EngineInfo", "ENGINES", "CONNECT_TIMEOUT"]
 
 #: The engine names ``run_tasks`` accepts.
 ENGINES = ("auto", "serial", "processes", "dask")
@@ -285,9 +291,39 @@ def _mp_context():
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+_SET_UP = False
+
+
+def _worker_setup():
+    """Once per worker process: one thread for BLAS and for the toolbox's CasADi maps.
+
+    The workers already share the cores between them; a worker that also
+    runs its BLAS and its batch maps on every core oversubscribes them (on
+    2 cores the closed-loop study ran slower on 2 workers than serially).
+    """
+    global _SET_UP
+    if _SET_UP:
+        return
+    _SET_UP = True
+    from samara_ctrl.plant import model
+    model.MAP_THREADS = 1
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:             # without threadpoolctl BLAS keeps its threads
+        return
+    threadpool_limits(1)
+
+
+def _in_worker(fn, task):
+    """``fn(task)`` in a worker process, after :func:`_worker_setup`."""
+    _worker_setup()
+    return fn(task)
+
+
 def _init_worker(module):
     """Pool initializer: import ``fn``'s module (and so NumPy, the toolbox) before the first task."""
     try:
+        _worker_setup()
         __import__(module)
     except Exception:      # the task itself will raise the import error with its context
         pass
@@ -324,10 +360,39 @@ def _run_processes(fn, tasks, workers, bar):
     return results, 2
 
 
+#: Pools kept alive between calls, by worker count (joblib/loky keep theirs too): a
+#: notebook that runs several studies pays the workers' start-up once.
+_POOLS: dict = {}
+
+
+def _pool(workers, module):
+    pool = _POOLS.get(workers)
+    if pool is None:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                                   initializer=_init_worker, initargs=(module,))
+        _POOLS[workers] = pool
+    return pool
+
+
+def _drop_pool(pool, *, wait=True):
+    for k, v in list(_POOLS.items()):
+        if v is pool:
+            del _POOLS[k]
+    pool.shutdown(wait=wait, cancel_futures=True)
+
+
+def shutdown_pools() -> None:
+    """Stop the worker processes kept alive between :func:`run_tasks` calls (also at exit)."""
+    for pool in list(_POOLS.values()):
+        _drop_pool(pool)
+
+
+atexit.register(shutdown_pools)
+
+
 def _pool_round(fn, tasks, todo, workers, results, bar):
     """Run tasks ``todo`` in one pool, filling ``results``; True if the pool broke."""
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context(),
-                               initializer=_init_worker, initargs=(fn.__module__,))
+    pool = _pool(min(workers, len(todo)), fn.__module__)
     broken = False
     try:
         futures = {pool.submit(_call, fn, tasks[i]): i for i in todo}
@@ -340,9 +405,10 @@ def _pool_round(fn, tasks, todo, workers, results, bar):
                 continue
             bar.update(_size(tasks[i]))
     except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)
+        _drop_pool(pool)
         raise
-    pool.shutdown(wait=True)
+    if broken:
+        _drop_pool(pool)
     return broken
 
 
@@ -386,7 +452,8 @@ def _run_dask(fn, tasks, scheduler, retries, bar):
         if workers == 0:
             warnings.warn("the Dask cluster has no workers yet; the tasks wait until one joins",
                           RuntimeWarning, stacklevel=3)
-        futures = [client.submit(fn, task, pure=False, retries=retries) for task in tasks]
+        futures = [client.submit(_in_worker, fn, task, pure=False, retries=retries)
+                   for task in tasks]
         index = {fut.key: i for i, fut in enumerate(futures)}
         results = [None] * len(tasks)
         for fut in distributed.as_completed(futures, loop=client.loop):

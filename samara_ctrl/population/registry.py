@@ -14,13 +14,17 @@ from dataclasses import dataclass
 
 from samara_ctrl.errors import InputError
 
-__all__ = ["Column", "Study", "register", "get_study", "STUDY_NAMES"]
+__all__ = ["Column", "Study", "register", "get_study", "STUDY_NAMES", "DEFAULT_CHUNKS"]
 
 #: Study name -> module (in this package) that registers it.
 _MODULES = {"trim": "studies", "stability": "studies", "transient": "transient",
             "closed-loop": "closed_loop_study"}
 #: The study names, in the order their columns appear in a table.
 STUDY_NAMES = tuple(_MODULES)
+#: Members per chunk by default: a study of several uses the smallest.  Vectorised
+#: studies take big chunks (one compiled batch each); per-member simulations take
+#: small ones so that the chunks spread over the workers.
+DEFAULT_CHUNKS = {"trim": 4096, "stability": 4096, "transient": 64, "closed-loop": 4}
 _REGISTRY: dict = {}
 
 

@@ -22,8 +22,7 @@ import numpy as np
 
 from samara_ctrl.errors import InputError
 
-from .chunk import DEFAULT_CHUNK
-from .registry import STUDY_NAMES, Column, get_study
+from .registry import DEFAULT_CHUNKS, STUDY_NAMES, Column, get_study
 from .result import PARAM_UNITS, PopulationResult
 
 __all__ = ["run_study", "parse_studies"]
@@ -66,7 +65,7 @@ def _meta(population, names, options) -> dict:
 
 def run_study(population, studies=("trim", "stability"), *, options: dict | None = None,
               engine: str = "auto", n_jobs: int = 1, scheduler=None,
-              chunk_size: int = DEFAULT_CHUNK, progress: bool = False) -> PopulationResult:
+              chunk_size: int | None = None, progress: bool = False) -> PopulationResult:
     """Run ``studies`` on every member of ``population``.
 
     Parameters
@@ -87,9 +86,12 @@ def run_study(population, studies=("trim", "stability"), *, options: dict | None
     scheduler : dask.distributed.Client or str, optional
         A Dask client or scheduler address (``tcp://host:8786``).
     chunk_size : int, optional
-        Members per chunk (memory per worker is O(chunk_size)); part of
-        what makes results reproducible, so keep it fixed between runs you
-        compare.
+        Members per chunk (memory per worker is O(chunk_size)); default the
+        smallest of the studies' :data:`~.registry.DEFAULT_CHUNKS` (4096 for
+        trim and stability, 64 for transient, 4 for closed-loop).  The
+        records do not depend on the engine or the number of workers, only
+        (at round-off, through the batch trim's seeding) on the chunk size:
+        keep it fixed between runs you compare bit for bit.
     progress : bool, optional
         A progress bar on stderr.
 
@@ -109,6 +111,8 @@ def run_study(population, studies=("trim", "stability"), *, options: dict | None
     options = dict(options or {})
     for s in names:
         get_study(s).check_options(options)
+    if chunk_size is None:
+        chunk_size = min(DEFAULT_CHUNKS[s] for s in names)
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) \
             or chunk_size < 1:
         raise InputError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
