@@ -109,6 +109,8 @@ def parse_ranges(items, axes) -> dict:
         lo, hi = _number(lo, where), _number(hi, where)
         if not lo < hi:
             raise InputError(f"{where}: LO must be below HI, got {lo:g}:{hi:g}")
+        if key == "theta0_deg" and not (-90.0 < lo and hi < 90.0):
+            raise InputError(f"{where}: theta0 must stay inside (-90, 90) deg")
         out[key] = (lo, hi)
     return out
 
@@ -172,6 +174,8 @@ def parse_fixed(text, axes) -> dict:
             raise InputError(f"{where}: {name.strip()!r} is gridded (--axes); fix only the "
                              f"others")
         out[key] = _number(val, where)
+        if key == "theta0_deg" and not -90.0 < out[key] < 90.0:
+            raise InputError(f"{where}: theta0 must be inside (-90, 90) deg")
     return out
 
 

@@ -44,7 +44,7 @@ from samara_ctrl.plant.model import DEFAULT_NODES
 from samara_ctrl.results import JSONResult
 
 __all__ = ["basin", "BasinMap", "AXES", "CLASS_NAMES", "DEFAULT_TOLERANCE",
-           "DEFAULT_THETA_LIMIT_DEG", "DEFAULT_CHUNK"]
+           "DEFAULT_THETA_LIMIT_DEG", "DEFAULT_CHUNK", "CHUNK_BYTES"]
 
 #: Release-state axes: name -> (state index, unit, axis label).
 AXES = {
@@ -62,6 +62,8 @@ DEFAULT_THETA_LIMIT_DEG = 80.0
 #: Release states per CasADi call: one chunk's trajectories are in memory (37 MB for 3,001
 #: output times), and building a map costs about 1.3 ms per state (more for larger maps).
 DEFAULT_CHUNK = 256
+#: Longer runs get fewer states per chunk, to keep one chunk's trajectories below this.
+CHUNK_BYTES = 64 * 2**20
 #: Unfinished states re-run per call, each in its own thread (a failure stays alone).
 _RETRY = 16
 
@@ -386,7 +388,7 @@ def _progress(total, show):
 def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), fixed=None,
           t_end: float = 3.0, psi: float = 0.0, cd0: float | None = None, w: float = 0.0,
           theta_limit_deg: float = DEFAULT_THETA_LIMIT_DEG, tolerance=None, dt: float = 1e-3,
-          chunk: int = DEFAULT_CHUNK, n_jobs: int | None = None, progress: bool = False,
+          chunk: int | None = None, n_jobs: int | None = None, progress: bool = False,
           rtol: float = 1e-6, atol: float = 1e-8, max_num_steps: int = 20000,
           n_nodes: int = DEFAULT_NODES) -> BasinMap:
     """Classify a grid of release states: autorotates, tumbles or doesn't settle.
@@ -425,8 +427,9 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
         Output spacing (s) at which the classification is made (default
         1 ms).
     chunk : int, optional
-        Release states per CasADi call (memory O(chunk)); the results do
-        not depend on it.
+        Release states per CasADi call (memory O(chunk)); default
+        :data:`DEFAULT_CHUNK`, fewer when their trajectories would exceed
+        :data:`CHUNK_BYTES`.  The results do not depend on it.
     n_jobs : int, optional
         Threads of the CasADi map (default: the CPUs available).
     progress : bool, optional
@@ -460,7 +463,6 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
     dt = real("dt", dt, gt=0, le=t_end, unit="s", what="basin")
     limit = real("theta_limit_deg", theta_limit_deg, gt=0, lt=90, unit="deg", what="basin")
     tol = _check_tolerance(tolerance)
-    chunk = int(real("chunk", chunk, ge=1, integer=True, what="basin"))
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     jobs = (cpus or 1) if n_jobs is None else int(
         real("n_jobs", n_jobs, ge=1, integer=True, what="basin"))
@@ -472,6 +474,8 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
     cd0_in = p.cd0_input(cd0)
     up = np.concatenate([[float(psi), cd0_in, float(w)], p.vector()])
     N = max(int(round(t_end / dt)) + 1, 2)
+    chunk = max(1, min(DEFAULT_CHUNK, CHUNK_BYTES // (48 * N))) if chunk is None else int(
+        real("chunk", chunk, ge=1, integer=True, what="basin"))
     t = np.linspace(0.0, t_end, N)
     tol_si = (math.radians(tol["theta_deg"]), tol["phi_dot"] * abs(xs[2]), tol["v0"] * abs(xs[3]))
     opts = dict(n_nodes=int(n_nodes), rtol=real("rtol", rtol, gt=0, what="basin"),

@@ -191,6 +191,8 @@ def test_cli_writes_three_files_and_refuses_a_file_it_did_not_write(tmp_path, ca
     (["--n", "ten"], "--n 'ten': give NXxNY"),
     (["--fix", "phi_dot0=3"], "'phi_dot0' is gridded"),
     (["--fix", "v0=fast"], "'fast' is not a number"),
+    (["--range", "theta0=-95:10"], "--range 'theta0=-95:10': theta0 must stay inside (-90, 90)"),
+    (["--axes", "v0,phi_dot0", "--fix", "theta0=90"], "--fix 'theta0=90': theta0 must be"),
 ])
 def test_cli_bad_input_names_the_argument(tmp_path, extra, message):
     with pytest.raises(InputError) as exc:
