@@ -206,8 +206,8 @@ def add_parser(sub) -> None:
                          f"(default theta0,phi_dot0)")
     sp.add_argument("--range", action="append", metavar="AXIS=LO:HI",
                     help="range of a gridded axis, repeatable (default theta0 -80:80 deg, "
-                         "phi_dot0 -1..2 x the trim's, theta_dot0 +-1 x the trim's phi_dot, "
-                         "v0 4 x the trim's descent to 2 x its speed up)")
+                         "phi_dot0 -1..2 x the trim's phi_dot, theta_dot0 -1..1 x the trim's "
+                         "phi_dot, v0 from 4 x the trim's descent speed down to 2 x it up)")
     sp.add_argument("--n", default="100x100", metavar="NXxNY",
                     help="grid points along X and Y (default 100x100)")
     sp.add_argument("--fix", default=None, metavar="NAME=VALUE,...",
