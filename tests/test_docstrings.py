@@ -29,6 +29,13 @@ PACKAGES = [
     "samara_ctrl.report",
     "samara_ctrl.output_files",
     "samara_ctrl.errors",
+    "samara_ctrl.population",
+    *(f"samara_ctrl.population.{m}" for m in (
+        "members", "registry", "chunk", "studies", "run", "result", "plots", "outputs",
+        "engines", "basin", "basin_output", "transient", "closed_loop_study")),
+    "samara_ctrl.cli_population",
+    "samara_ctrl.cli_basin",
+    "samara_ctrl.cli_args",
 ]
 
 

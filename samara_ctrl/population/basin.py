@@ -9,9 +9,11 @@ states), and classifies every release state:
 
 *autorotates*
     from some output time ``t_a`` on, up to ``t_end``, the state stays in
-    the trim's neighbourhood: ``|theta - theta*| <= 2 deg``,
-    ``|phi_dot - phi_dot*| <= 5 % |phi_dot*|`` and
-    ``|v0 - v0*| <= 5 % |v0*|`` (``tolerance=`` changes them);
+    the trim's neighbourhood, the one definition of the transient study
+    (:data:`samara_ctrl.population.transient.NEIGHBOURHOOD`,
+    :func:`~samara_ctrl.population.transient.trim_distance`: theta within
+    1 deg, theta_dot within 10 deg/s, phi_dot and v0 within 2 % of the
+    trim's; ``tolerance=`` overrides its half-widths);
     ``t_a`` is the *time to autorotation*;
 *tumbles*
     ``|theta|`` exceeds ``theta_limit_deg`` (default 80 deg) at an output
@@ -43,6 +45,8 @@ from samara_ctrl.errors import InputError
 from samara_ctrl.plant.model import DEFAULT_NODES
 from samara_ctrl.results import JSONResult
 
+from .transient import NEIGHBOURHOOD, trim_distance
+
 __all__ = ["basin", "BasinMap", "AXES", "CLASS_NAMES", "DEFAULT_TOLERANCE",
            "DEFAULT_THETA_LIMIT_DEG", "DEFAULT_CHUNK", "CHUNK_BYTES"]
 
@@ -56,8 +60,9 @@ AXES = {
 #: Class names by code (``BasinMap.code``).
 CLASS_NAMES = ("autorotates", "tumbles", "doesn't settle")
 AUTOROTATES, TUMBLES, NO_SETTLE = 0, 1, 2
-#: Neighbourhood of the trim: theta in deg (absolute), phi_dot and v0 relative to the trim's.
-DEFAULT_TOLERANCE = {"theta_deg": 2.0, "phi_dot": 0.05, "v0": 0.05}
+#: Neighbourhood of the trim (half-widths; SI, phi_dot and v0 relative to the trim's):
+#: the transient study's, so "autorotates" means one thing in the toolbox.
+DEFAULT_TOLERANCE = dict(NEIGHBOURHOOD)
 DEFAULT_THETA_LIMIT_DEG = 80.0
 #: Release states per CasADi call: one chunk's trajectories are in memory (37 MB for 3,001
 #: output times), and building a map costs about 1.3 ms per state (more for larger maps).
@@ -353,12 +358,10 @@ def _classify(traj, t, xs, tol, limit):
     bad = np.flatnonzero(~np.isfinite(traj[:, -1]).all(axis=1))    # failed: NaN from there on
     if bad.size:
         last[bad] = np.argmin(np.isfinite(traj[bad]).all(axis=2), axis=1) - 1
-    th, ph, v = traj[:, :, 0], traj[:, :, 2], traj[:, :, 3]
+    th, v = traj[:, :, 0], traj[:, :, 3]
     with np.errstate(invalid="ignore"):           # NaN compares False: never beyond or inside
         beyond = np.abs(th) > limit
-        inside = np.abs(th - xs[0]) <= tol[0]
-        inside &= np.abs(ph - xs[2]) <= tol[1]
-        inside &= np.abs(v - xs[3]) <= tol[2]
+        inside = trim_distance(np.moveaxis(traj, 2, 0), np.asarray(xs[:4]), tol) <= 1.0
     failed = last < N - 1
     tumbled = beyond.any(axis=1)
     tail = np.argmin(inside[:, ::-1], axis=1)                # trailing samples inside
@@ -477,7 +480,6 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
     chunk = max(1, min(DEFAULT_CHUNK, CHUNK_BYTES // (48 * N))) if chunk is None else int(
         real("chunk", chunk, ge=1, integer=True, what="basin"))
     t = np.linspace(0.0, t_end, N)
-    tol_si = (math.radians(tol["theta_deg"]), tol["phi_dot"] * abs(xs[2]), tol["v0"] * abs(xs[3]))
     opts = dict(n_nodes=int(n_nodes), rtol=real("rtol", rtol, gt=0, what="basin"),
                 atol=real("atol", atol, gt=0, what="basin"),
                 max_num_steps=int(real("max_num_steps", max_num_steps, ge=1, integer=True,
@@ -488,7 +490,7 @@ def basin(spec, *, axes=("theta0_deg", "phi_dot0"), ranges=None, n=(100, 100), f
     with _progress(total, progress) as bar:
         for s in range(0, total, chunk):
             traj = _integrate(X0[s:s + chunk], up, t, jobs, opts, buf)
-            for arr, val in zip(out, _classify(traj, t, xs, tol_si, math.radians(limit))):
+            for arr, val in zip(out, _classify(traj, t, xs, tol, math.radians(limit))):
                 arr[s:s + traj.shape[0]] = val
             if isinstance(bar, str):
                 print(f"basin: {min(s + chunk, total)}/{total} states", file=sys.stderr)

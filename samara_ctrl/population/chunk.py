@@ -84,11 +84,30 @@ class Chunk:
         return np.random.default_rng([int(self.seed), int(self.start + j), 1000 + int(stream)])
 
     def param(self, name: str) -> np.ndarray:
-        """One parameter row by name, shape (m,)."""
+        """One parameter row by name.
+
+        Parameters
+        ----------
+        name : str
+            A name of ``PARAM_NAMES``.
+
+        Returns
+        -------
+        ndarray, shape (m,)
+        """
         return self.p[PARAM_NAMES.index(name)]
 
     def input(self, name: str) -> np.ndarray:
-        """One input row by name (``psi``, ``cd0`` or ``w``), shape (m,)."""
+        """One input row by name.
+
+        Parameters
+        ----------
+        name : {"psi", "cd0", "w"}
+
+        Returns
+        -------
+        ndarray, shape (m,)
+        """
         return self.u[INPUTS.index(name)]
 
 

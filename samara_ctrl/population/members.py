@@ -237,7 +237,17 @@ class Population:
         return tuple(k for k, r in zip(VARIABLE, rows) if r.size and np.ptp(r) > 0)
 
     def column(self, name: str) -> np.ndarray:
-        """One parameter or input over the members, shape (N,)."""
+        """One parameter or input over the members.
+
+        Parameters
+        ----------
+        name : str
+            A parameter name (``PARAM_NAMES``) or an input (``psi``, ``cd0``, ``w``).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+        """
         if name in PARAM_NAMES:
             return self.p[PARAM_NAMES.index(name)]
         if name in INPUTS:
@@ -245,13 +255,38 @@ class Population:
         raise PopulationError(f"unknown parameter {name!r}; use one of {', '.join(VARIABLE)}")
 
     def member(self, i: int) -> SamaraParams:
-        """Member ``i`` as validated :class:`SamaraParams` (named ``"<base> #i"``)."""
+        """Member ``i`` as validated :class:`SamaraParams`.
+
+        Parameters
+        ----------
+        i : int
+            Member index.
+
+        Returns
+        -------
+        SamaraParams
+            Named ``"<base> #i"``, with the member's C_D0 input as its nominal C_D0.
+        """
         return SamaraParams(name=f"{self.base.name} #{i}", cd0=float(self.u[1, i]),
                             **dict(zip(PARAM_NAMES, map(float, self.p[:, i]))))
 
     def chunks(self, size: int = DEFAULT_CHUNK, options: dict | None = None,
                n_nodes: int | None = None) -> list:
-        """The population cut into :class:`Chunk` s of ``size`` members (the last may be shorter)."""
+        """The population cut into :class:`Chunk` s of ``size`` members (the last may be shorter).
+
+        Parameters
+        ----------
+        size : int, optional
+            Members per chunk.
+        options : dict, optional
+            Study options carried by every chunk.
+        n_nodes : int, optional
+            Quadrature node count (default ``DEFAULT_NODES``).
+
+        Returns
+        -------
+        list of Chunk
+        """
         from samara_ctrl.plant.model import DEFAULT_NODES
         n_nodes = DEFAULT_NODES if n_nodes is None else n_nodes
         size = int(size)

@@ -28,7 +28,17 @@ def _has(module: str) -> bool:
 
 
 def output_names(scatter=True) -> list:
-    """The file names :func:`write_study` writes (with a scatter figure unless ``scatter`` is falsy)."""
+    """The file names :func:`write_study` writes.
+
+    Parameters
+    ----------
+    scatter : object, optional
+        Falsy: no scatter figure.
+
+    Returns
+    -------
+    list of str
+    """
     names = ["population.csv", "summary.json", "summary.html", "distributions.png", "ecdf.png",
              "fractions.png"]
     if scatter:

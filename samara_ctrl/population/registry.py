@@ -93,13 +93,31 @@ class Study:
 
 
 def register(study: Study) -> Study:
-    """Add ``study`` to the registry under ``study.name`` (returns it)."""
+    """Add ``study`` to the registry under ``study.name``.
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    Study
+        The same object (so a module can write ``register(MyStudy())``).
+    """
     _REGISTRY[study.name] = study
     return study
 
 
 def get_study(name: str) -> Study:
     """The registered study called ``name``.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    Study
 
     Raises
     ------

@@ -96,7 +96,17 @@ class TrimStudy(Study):
     )
 
     def run(self, chunk, trim):
-        """The trim columns (NaN where the member has no equilibrium); see :class:`Study`."""
+        """The trim columns (NaN where the member has no equilibrium).
+
+        Parameters
+        ----------
+        chunk : Chunk
+        trim : ChunkTrim
+
+        Returns
+        -------
+        StudyOutput
+        """
         x = trim.x
         return StudyOutput({
             "theta": x[0], "theta_deg": np.degrees(x[0]), "phi_dot": x[2],
@@ -189,7 +199,17 @@ class StabilityStudy(Study):
     ) + tuple(Column(f"margin_{k}", unit, desc) for k, unit, desc in CRITERIA)
 
     def run(self, chunk, trim):
-        """The stability columns (NaN/False where the member has no equilibrium); see :class:`Study`."""
+        """The stability columns (NaN, and ``stable`` False, where the member has no equilibrium).
+
+        Parameters
+        ----------
+        chunk : Chunk
+        trim : ChunkTrim
+
+        Returns
+        -------
+        StudyOutput
+        """
         m, ok = len(chunk), trim.ok
         out = {c.name: np.full(m, np.nan) for c in self.columns}
         out["stable"] = np.zeros(m, dtype=bool)

@@ -65,9 +65,12 @@ def test_a_cell_is_the_transient_of_simulate_arrays(small_map):
     assert np.abs(X - ref.states).max() < 1e-8
     # the cell's numbers from that transient, by the rules of the docstring
     xs = np.array([bm.trim[k] for k in ("theta", "theta_dot", "phi_dot", "v0")])
-    th, ph, v, z = ref.states[0], ref.states[2], ref.states[3], ref.states[5]
-    inside = ((np.abs(th - xs[0]) <= math.radians(2.0)) & (np.abs(ph - xs[2]) <= 0.05 * abs(xs[2]))
-              & (np.abs(v - xs[3]) <= 0.05 * abs(xs[3])))
+    th, thd, ph, v, z = (ref.states[k] for k in (0, 1, 2, 3, 5))
+    # the transient study's neighbourhood: 1 deg, 10 deg/s, 2 % and 2 %
+    inside = ((np.abs(th - xs[0]) <= math.radians(1.0))
+              & (np.abs(thd - xs[1]) <= math.radians(10.0))
+              & (np.abs(ph - xs[2]) <= 0.02 * abs(xs[2]))
+              & (np.abs(v - xs[3]) <= 0.02 * abs(xs[3])))
     assert inside[-1] and np.degrees(np.abs(th)).max() < 80.0
     k = int(np.flatnonzero(~inside)[-1]) + 1
     assert bm.code[i, j] == AUTOROTATES
