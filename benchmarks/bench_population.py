@@ -95,7 +95,7 @@ def part_processes(rounds):
         cold = _clock(lambda: run_study(pop, f"trim,{name}", options=opt, engine="processes",
                                         n_jobs=2))[1]
         ser, par = [], []
-        for _ in range(max(1, rounds // 2)):
+        for _ in range(rounds):
             ser.append(_clock(lambda: run_study(pop, f"trim,{name}", options=opt,
                                                 engine="serial"))[1])
             par.append(_clock(lambda: run_study(pop, f"trim,{name}", options=opt,

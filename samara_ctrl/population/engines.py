@@ -305,9 +305,12 @@ def _worker_setup():
     if _SET_UP:
         return
     _SET_UP = True
+    # a BLAS loaded later (SciPy brings its own OpenBLAS) reads these when it loads ...
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
     from samara_ctrl.plant import model
     model.MAP_THREADS = 1
-    try:
+    try:                            # ... and threadpoolctl limits the ones already loaded
         from threadpoolctl import threadpool_limits
     except ImportError:             # without threadpoolctl BLAS keeps its threads
         return
@@ -483,7 +486,9 @@ def _selftest_task(task):
     ``task`` is a seed ``n``, a :class:`Chunk` (seed: its ``start``), or a tuple:
     ``("sleep", seconds, n)``, ``("raise", message)`` (raises ``SolverError``),
     ``("die", marker, n)``: in a worker process, kill the process unless the
-    file ``marker`` exists (create it first; ``marker=None``: always die).
+    file ``marker`` exists (create it first; ``marker=None``: always die);
+    ``("die-then-study", marker, chunk)``: the same, then return
+    ``run_chunk(chunk)`` (the real study's records).
     Returns ``{"seed", "value", "pid"}``; ``value`` depends on the seed only.
     """
     import numpy as np
@@ -495,12 +500,15 @@ def _selftest_task(task):
             raise SolverError(args[0])
         if kind == "sleep":
             time.sleep(args[0])
-        elif kind == "die":
+        elif kind in ("die", "die-then-study"):
             marker = args[0]
             if multiprocessing.parent_process() is not None and (marker is None or not os.path.exists(marker)):
                 if marker is not None:
                     open(marker, "w").close()
                 os._exit(1)
+            if kind == "die-then-study":          # the real study's records of that chunk
+                from .studies import run_chunk
+                return run_chunk(args[1])
         seed = args[-1]
     else:
         seed = getattr(task, "start", task)

@@ -113,6 +113,21 @@ def test_dask_reruns_the_task_of_a_worker_that_died(client, tmp_path):
     assert values(out) == values(run_tasks(_selftest_task, [0, 1, 2, 3]))
 
 
+def test_a_lost_dask_worker_reruns_its_chunk_with_the_same_records(client, tmp_path):
+    from samara_ctrl.population import Population
+    from samara_ctrl.population.studies import run_chunk
+    pop = Population.sample("norberg", 60, "mass=10%,chord=5%", seed=11)
+    chunks = pop.chunks(20, {"studies": ("trim", "stability")})
+    marker = tmp_path / "died"
+    tasks = [chunks[0], ("die-then-study", str(marker), chunks[1]), chunks[2]]
+    out = run_tasks(_selftest_task, [tasks[1]], scheduler=client, retries=0)
+    assert marker.exists()                     # the first worker died with the chunk
+    want = run_chunk(chunks[1])
+    assert set(out[0]) == set(want)
+    for k in want:
+        assert np.array_equal(out[0][k], want[k]), k
+
+
 @pytest.mark.parametrize("kwargs, words", [
     ({"engine": "threads"}, ["engine", "'threads'", "'serial'", "'processes'", "'dask'"]),
     ({"n_jobs": 0}, ["n_jobs", ">= 1", "-1"]),
