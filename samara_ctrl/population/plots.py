@@ -48,7 +48,7 @@ def plot_distributions(res, columns=None, *, kind: str = "hist", bins: int = 50)
         that the result has, up to 6).
     kind : {"hist", "ecdf"}, optional
     bins : int, optional
-        Histogram bins.
+        Most histogram bins (fewer for few members: about sqrt(N), at least 10).
 
     Returns
     -------
@@ -76,7 +76,7 @@ def plot_distributions(res, columns=None, *, kind: str = "hist", bins: int = 50)
         if v.size == 0:
             ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes)
         elif kind == "hist":
-            ax.hist(v, bins=bins, color="C0", alpha=0.85)
+            ax.hist(v, bins=int(min(bins, max(10, np.sqrt(v.size)))), color="C0", alpha=0.85)
             ax.set_ylabel("members")
             ax.axvline(np.median(v), color="k", lw=1, ls="--", label=f"median {np.median(v):.4g}")
             ax.legend(fontsize=8, loc="best")

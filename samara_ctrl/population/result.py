@@ -55,8 +55,9 @@ class Fraction:
     confidence: float = 0.95
 
     def __str__(self) -> str:
-        return (f"{self.name}: {self.k}/{self.n} = {self.value:.1%} "
-                f"({self.confidence:.0%} CI {self.low:.1%} to {self.high:.1%})")
+        d = 1 if self.n < 1000 else (2 if self.n < 10_000 else 3)   # the interval's resolution
+        return (f"{self.name}: {self.k}/{self.n} = {self.value:.{d}%} "
+                f"({self.confidence:.0%} CI {self.low:.{d}%} to {self.high:.{d}%})")
 
     def to_dict(self) -> dict:
         """The fraction as JSON-ready numbers."""
