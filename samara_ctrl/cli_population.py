@@ -156,6 +156,9 @@ def cmd_population(args) -> int:
     print(f"{pop.source}: {len(res)} members, {res.n_failed} with errors, "
           f"{res.info['wall_s']:.3g} s on {res.info['engine']} ({res.info['workers']} "
           f"worker(s))")
+    if pop.resampled:
+        print("  resampled (not physical at the first draw): "
+              + ", ".join(f"{k} {v}" for k, v in pop.resampled.items()))
     if "stable" in res.columns:
         print(f"  {res.fraction('stable')}")
     if "descent_speed" in s["statistics"]:

@@ -298,3 +298,15 @@ class _nullcontext:
 
     def __exit__(self, *a):
         return False
+
+
+def test_cli_says_how_many_members_were_resampled(tmp_path, capsys):
+    from samara_ctrl.cli import main
+    rc = main(["population", "norberg", "--n", "400", "--vary", "mass=45%", "--resample",
+               "--out", str(tmp_path / "r"), "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    n = Population.sample("norberg", 400, "mass=45%", resample=True).resampled["mass"]
+    assert n > 0 and f"resampled (not physical at the first draw): mass {n}" in out
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["resampled"] == {"mass": n}
