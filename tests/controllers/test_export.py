@@ -1,0 +1,224 @@
+"""Controllers exported as C (issue #13): the C step matches the Python controller.
+
+The LQR of norberg (heave and mimo loops) is exported, compiled with the
+system C compiler (-O2) and run by the generated harness on >= 1,000
+controller inputs recorded from a Python closed-loop run (x, ref, z at each
+sample) plus random perturbations that drive the commands into the box
+limits and the anti-windup branch; u and z_next must match the Python
+``LQRController.__call__`` to 1e-9 relative.  Bad input: no compiler, a
+foreign file in the folder, the MPC without a compiled step, CLI errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from samara_ctrl.controllers import controlled_plant, design_lqr
+from samara_ctrl.controllers.export import (ExportCompilerError, MPCExportUnavailable,
+                                            export_controller, lqr_step_function)
+from samara_ctrl.errors import InputError, SamaraError, SolverError
+from samara_ctrl.output_files import OutputFileError
+
+HAS_CC = bool(shutil.which("gcc") or shutil.which("cc"))
+needs_cc = pytest.mark.skipif(not HAS_CC, reason="no system C compiler (gcc/cc)")
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def cplant():
+    return controlled_plant("norberg")
+
+
+class _Recorder:
+    """Wraps the Python controller; records (x, ref, z) before each call."""
+
+    def __init__(self, ctrl):
+        self.ctrl, self.rows = ctrl, []
+        self.name = ctrl.name
+
+    def reset(self):
+        self.ctrl.reset()
+
+    def __call__(self, t, x, ref):
+        self.rows.append(np.concatenate([x, ref, self.ctrl.z]))
+        return self.ctrl(t, x, ref)
+
+
+def _recorded_inputs(cplant, ctrl, n_min=1000, seed=13):
+    """Closed-loop samples of a heave step, then perturbed copies (saturation, anti-windup)."""
+    from samara_ctrl.closed_loop import simulate_closed_loop
+    from samara_ctrl.closed_loop.scenarios import scenario_reference
+    ref, _ = scenario_reference("heave-step", cplant, ctrl.trim, ctrl.loop)
+    rec = _Recorder(ctrl)
+    simulate_closed_loop(cplant, rec, 3.0, dt=ctrl.dt, trim=ctrl.trim, reference=ref)
+    base = np.array(rec.rows)
+    rng = np.random.default_rng(seed)
+    nz = len(ctrl.outputs)
+    rows = [base]
+    scale = np.array([0.03, 0.3, 3.0, 0.03, 0.03, 0.05])
+    while sum(len(r) for r in rows) < n_min:
+        p = base.copy()
+        k = rng.uniform(0.1, 3.0, size=(len(p), 1))
+        p[:, :6] += k * scale * rng.standard_normal((len(p), 6))
+        p[:, 8:8 + nz] += rng.choice([0.0, 0.01, 0.1], size=(len(p), 1)) \
+            * rng.standard_normal((len(p), nz))
+        rows.append(p)
+    return np.vstack(rows)
+
+
+def _python_outputs(ctrl, rows):
+    nz = len(ctrl.outputs)
+    out = []
+    for r in rows:
+        ctrl.z = r[8:8 + nz].copy()
+        u = ctrl(0.0, r[:6], r[6:8])
+        out.append(np.concatenate([u, ctrl.z]))
+    ctrl.reset()
+    return np.array(out)
+
+
+def _run_harness(folder, step, rows, tmp_path):
+    inp, outp = tmp_path / f"{step}_rec_in.csv", tmp_path / f"{step}_rec_out.csv"
+    np.savetxt(inp, rows, delimiter=",", fmt="%.17g", header="recorded", comments="# ")
+    r = subprocess.run([str(folder / "harness"), step, str(inp), str(outp), "3"],
+                       capture_output=True, text=True, check=True)
+    assert "median" in r.stdout
+    return np.loadtxt(outp, delimiter=",", ndmin=2), r.stdout
+
+
+def _assert_close(c, py, what):
+    err = np.abs(c - py)
+    bound = RTOL * np.maximum(np.abs(py), 1e-6)    # relative (1e-15 absolute near zero)
+    worst = np.max(err / np.maximum(np.abs(py), 1e-6))
+    assert np.all(err <= bound), f"{what}: worst relative error {worst:.3g}"
+
+
+@needs_cc
+@pytest.mark.parametrize("loop", ["heave", "mimo"])
+def test_exported_lqr_matches_python_on_recorded_inputs(cplant, loop, tmp_path):
+    """The compiled C step gives the Python controller's u and z_next to 1e-9 relative
+    on >= 1,000 recorded and perturbed inputs, including saturated commands and the
+    anti-windup branch (both are counted: the test fails if they are not exercised)."""
+    ctrl = design_lqr(cplant, loop)
+    rows = _recorded_inputs(cplant, ctrl)
+    assert len(rows) >= 1000
+    py = _python_outputs(ctrl, rows)
+    res = export_controller("norberg", "lqr", loop=loop, out=tmp_path / "c", repeats=2)
+    assert res.compiled and "samara_lqr_step" in res.step_time_us
+    c, stdout = _run_harness(tmp_path / "c", "samara_lqr_step", rows, tmp_path)
+    nz = len(ctrl.outputs)
+    assert c.shape == (len(rows), 2 + nz + 1)
+    assert np.all(c[:, -1] == 0), "every recorded reference is reachable"
+    _assert_close(c[:, :2], py[:, :2], "u")
+    _assert_close(c[:, 2:2 + nz], py[:, 2:], "z_next")
+    # the rows exercise both branches of the law
+    from samara_ctrl.controllers.loops import box_limits
+    lo, hi = box_limits(cplant)
+    held = np.all(py[:, 2:] == rows[:, 8:8 + nz], axis=1)
+    at_limit = np.any((py[:, :2] <= lo) | (py[:, :2] >= hi), axis=1)
+    assert held.sum() >= 50 and (~held).sum() >= 50
+    assert at_limit.sum() >= 50
+
+
+def test_lqr_function_flags_an_unreachable_reference(cplant):
+    """status 1 where the Python controller raises UnreachableReference."""
+    from samara_ctrl.controllers.reachability import UnreachableReference
+    ctrl = design_lqr(cplant, "heave")
+    f = lqr_step_function(ctrl)
+    xe, _ = cplant.equilibrium(ctrl.trim)
+    ref = (ctrl.trim.theta, 0.2 * ctrl.trim.v0)        # far slower than cd0 = 1 allows
+    with pytest.raises(UnreachableReference):
+        ctrl(0.0, xe, ref)
+    assert float(f(xe, ref, [0.0])[2]) == 1
+    assert float(f(xe, (ctrl.trim.theta, ctrl.trim.v0), [0.0])[2]) == 0
+
+
+def test_export_files_header_and_manifest(cplant, tmp_path):
+    """Sources, contract header, harness and README are written and recorded; a second
+    export into the same folder replaces them (they are the tool's own)."""
+    out = tmp_path / "e"
+    r = export_controller("norberg", "lqr", loop="heave", out=out, compile=False)
+    names = {p.name for p in r.files}
+    assert {"samara_ctrl_generated.c", "samara_ctrl_generated.h", "samara_ctrl_controller.h",
+            "harness.c", "README.txt", "samara_lqr_step_inputs.csv"} <= names
+    h = (out / "samara_ctrl_controller.h").read_text()
+    for text in ("[3] v0 (m/s", "SAMARA_DT 0.02", "SAMARA_CD0_CMD_MAX", "SAMARA_LQR_STEP_SZ_W",
+                 "int_v0_err (m)", "status"):
+        assert text in h
+    assert r.work["samara_lqr_step"][3] > 0
+    export_controller("norberg", "lqr", loop="heave", out=out, compile=False)   # owned: ok
+
+
+def test_foreign_file_in_the_folder_is_refused(tmp_path):
+    out = tmp_path / "f"
+    out.mkdir()
+    (out / "harness.c").write_text("/* mine */\n")
+    with pytest.raises(OutputFileError, match="harness.c: exists and was not written"):
+        export_controller("norberg", "lqr", loop="heave", out=out, compile=False)
+    assert (out / "harness.c").read_text() == "/* mine */\n"
+    assert not (out / "samara_ctrl_generated.c").exists()
+    export_controller("norberg", "lqr", loop="heave", out=out, compile=False, force=True)
+    assert "samara_lqr_step" in (out / "harness.c").read_text()
+
+
+def test_missing_compiler_writes_sources_and_names_what_to_install(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/bin/no-such-cc")
+    out = tmp_path / "nocc"
+    with pytest.raises(ExportCompilerError) as ei:
+        export_controller("norberg", "lqr", loop="heave", out=out)
+    msg = str(ei.value)
+    assert isinstance(ei.value, SolverError)
+    assert "no-such-cc" in msg and "install gcc" in msg and "$CC" in msg and str(out) in msg
+    for name in ("samara_ctrl_generated.c", "samara_ctrl_controller.h", "harness.c"):
+        assert (out / name).is_file()
+    assert not (out / "harness").exists()
+
+
+def test_mpc_without_compiled_step_is_a_clear_error(tmp_path):
+    from samara_ctrl.controllers import mpc_solver
+    if hasattr(mpc_solver.MPCSolver, "step_function"):
+        pytest.skip("the MPC has a compiled step: exported by test_exported_mpc_*")
+    with pytest.raises(MPCExportUnavailable, match="compiled RTI solver"):
+        export_controller("norberg", "mpc", out=tmp_path / "m")
+    assert not (tmp_path / "m").exists()
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(InputError, match="controller"):
+        export_controller("norberg", "pid", out=tmp_path / "x")
+    with pytest.raises(InputError, match="estimator"):
+        export_controller("norberg", "lqr", estimator="ukf", out=tmp_path / "x")
+    with pytest.raises(InputError):
+        export_controller("norberg", "lqr", loop="yaw", out=tmp_path / "x")
+
+
+def _cli(argv):
+    from samara_ctrl import cli_export
+    p = argparse.ArgumentParser(prog="samara-ctrl")
+    sub = p.add_subparsers()
+    cli_export.add_parser(sub)
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+def test_cli_export_and_one_line_errors(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "cli"
+    assert _cli(["export-controller", "norberg", "--controller", "lqr", "--loop", "heave",
+                 "--out", str(out), "--no-compile"]) == 0
+    text = capsys.readouterr().out
+    assert "samara_lqr_step" in text and "wrote" in text
+    (out / "notes.txt").write_text("x")
+    (out / "harness.c").write_text("x")
+    with pytest.raises(SamaraError) as ei:
+        _cli(["export-controller", "norberg", "--loop", "heave", "--out", str(out)])
+    assert "\n" not in str(ei.value) and "--force" in str(ei.value)
+    monkeypatch.setenv("CC", "no-such-cc-xyz")
+    with pytest.raises(SamaraError) as ei:
+        _cli(["export-controller", "norberg", "--loop", "heave", "--out", str(out), "--force"])
+    assert "\n" not in str(ei.value) and "no-such-cc-xyz" in str(ei.value)
+    assert (out / "notes.txt").read_text() == "x"
