@@ -434,8 +434,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _force(sp)
     sp.set_defaults(func=cmd_discover)
-    from . import cli_basin, cli_population   # the study commands live in their own modules
-    cli_population.add_parser(sub), cli_basin.add_parser(sub)
+    from . import cli_basin, cli_export, cli_population   # commands with their own modules
+    cli_population.add_parser(sub), cli_basin.add_parser(sub), cli_export.add_parser(sub)
     return parser
 
 
