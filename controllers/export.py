@@ -42,38 +42,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from samara_ctrl.errors import InputError, SolverError
 from samara_ctrl.output_files import Manifest, atomic_write_text
 
 from . import export_c
-from .actuators import CL_STATES
 from .codegen import compiler_command
-from .loops import INPUT_NAMES, OUTPUT_NAMES, box_limits
+from .export_lqr import NEWTON_ITERATIONS, lqr_step, lqr_step_function, scenario_references
+from .export_steps import MPCExportUnavailable, ekf_step, mpc_step
+from .loops import box_limits
 
 __all__ = ["ExportResult", "ExportCompilerError", "MPCExportUnavailable", "export_controller",
            "lqr_step_function", "scenario_references", "TOOL", "NEWTON_ITERATIONS"]
 
 #: Who writes the folder's manifest.
 TOOL = "samara-ctrl export-controller"
-#: Newton iterations of the LQR's target solve (converged to round-off in 5
-#: for a 10 % heave step; the rest cost a few microseconds).
-NEWTON_ITERATIONS = 10
-_NEWTON_TOL = 1e-9
-_KEY_TOL = 5e-13                       # the Python targets' cache key rounds to 1e-12
-_UNITS = {"theta": "rad", "theta_dot": "rad/s", "phi_dot": "rad/s", "v0": "m/s, < 0 descending",
-          "psi": "rad", "cd0": "1", "psi_cmd": "rad", "cd0_cmd": "1", "w": "m/s"}
-_INT_UNITS = {"theta": "rad s", "v0": "m"}
 _CFLAGS = ["-O2", "-std=c99"]
 
 
 class ExportCompilerError(SolverError):
     """No working C compiler at export time; the sources were written (the message names them)."""
-
-
-class MPCExportUnavailable(InputError):
-    """``controller="mpc"`` without a code-generatable MPC step (the message says what is needed)."""
 
 
 @dataclass
@@ -98,8 +86,9 @@ class ExportResult:
         ``{"object_bytes", "text", "data", "bss"}`` of the compiled object
         (``size``; empty when not compiled).
     stack_bytes : dict
-        ``{step: bytes}``: the deepest frame gcc's ``-fstack-usage`` reports
-        among the step's generated C functions (empty when unavailable).
+        ``{step: bytes}``: the step's frame plus the deepest chain of the
+        generated functions it calls, from gcc's ``-fstack-usage`` on this
+        host (empty when unavailable).
     work_bytes : dict
         ``{step: bytes}``: the static work arrays the step needs
         (``8 sz_w + sizeof(casadi_int) sz_iw + 8 (sz_arg + sz_res)``); the
@@ -143,235 +132,6 @@ class ExportResult:
         return "\n".join(lines)
 
 
-# -- the LQR law as one CasADi function -------------------------------------------
-def lqr_step_function(ctrl, references=(), *, iterations: int = NEWTON_ITERATIONS,
-                      name: str = "samara_lqr_step") -> ca.Function:
-    """The LQR controller's ``__call__`` as one code-generatable CasADi function.
-
-    Parameters
-    ----------
-    ctrl : LQRController
-        The design (its ``K``, ``dt``, trim, loop and the plant's limits).
-    references : iterable of (float, float), optional
-        References ``(theta_ref, v0_ref)`` whose targets are taken from the
-        Python controller (``ctrl.target``) and stored in the function: a
-        reference within the controller's cache rounding (5e-13) of one of
-        them, or of the design point, uses that target, bit for bit the
-        Python numbers; any other reference is solved by Newton's method (to
-        round-off, which can differ from the Python trim solvers' own
-        tolerance in the last 1e-10 to 1e-8 relative).
-    iterations : int, optional
-        Newton iterations of the target solve (default
-        :data:`NEWTON_ITERATIONS`).
-    name : str, optional
-        Function (C symbol) name.
-
-    Returns
-    -------
-    casadi.Function
-        ``(x[6], ref[2], z[nz]) -> (u[2], z_next[nz], status[1])``; see the
-        module docstring.
-    """
-    from samara_ctrl.plant.model import PARAM_NAMES, get_model
-    model = get_model(ctrl.cplant.n_nodes)
-    pv = ca.DM(np.asarray(ctrl.cplant.p, dtype=float))
-    g = float(ctrl.cplant.p[PARAM_NAMES.index("g")])
-    tr, outs, ins = ctrl.trim, list(ctrl.outputs), list(ctrl.inputs)
-    xe = np.concatenate([tr.x, [tr.psi, tr.cd0]])
-    free = [i for i in (0, 2, 3) if i not in outs]     # untracked steady states
-    nz = len(outs)
-    ref = ca.SX.sym("ref", 2)
-    xi = ca.SX.sym("xi", len(free) + len(ins))
-
-    def steady(xi_, ref_):
-        x4 = [None, 0, None, None]
-        u = [float(tr.psi), float(tr.cd0)]
-        k = 0
-        for i in free:
-            x4[i] = xi_[k]
-            k += 1
-        for j in ins:
-            u[j] = xi_[k]
-            k += 1
-        for i in outs:
-            x4[i] = ref_[0 if i == 0 else 1]
-        return ca.vertcat(*x4), ca.vertcat(*u)
-
-    x4, u2 = steady(xi, ref)
-    xd = model.f(x4, ca.vertcat(u2, 0), pv)
-    w2 = x4[2] ** 2
-    r = ca.vertcat(xd[1] / w2, xd[2] / w2, xd[3] / g)          # the trim's scaled residual
-    newton = ca.Function(f"{name}_newton", [xi, ref],
-                         [xi - ca.solve(ca.jacobian(r, xi), r)])
-    resid = ca.Function(f"{name}_residual", [xi, ref], [ca.norm_inf(r)])
-    target = ca.Function(f"{name}_target", [xi, ref], [ca.vertcat(*steady(xi, ref))])
-
-    x = ca.MX.sym("x", 6)
-    refm = ca.MX.sym("ref", 2)
-    z = ca.MX.sym("z", nz)
-    sol = ca.DM([xe[i] for i in free] + [xe[4 + j] for j in ins])
-    sol = ca.MX(sol)
-    for _ in range(int(iterations)):
-        sol = newton(sol, refm)
-    res = resid(sol, refm)
-    st = target(sol, refm)                             # theta, theta_dot, phi_dot, v0, psi, cd0
-    known = 0
-    table = [((float(tr.theta), float(tr.v0)), xe)]
-    table += [(tuple(float(v) for v in rf), np.asarray(ctrl.target(rf)[0], dtype=float))
-              for rf in references]
-    for rf, xt in reversed(table):
-        hit = ca.logic_and(ca.fabs(refm[0] - rf[0]) <= _KEY_TOL,
-                           ca.fabs(refm[1] - rf[1]) <= _KEY_TOL)
-        st = ca.if_else(hit, ca.DM(xt), st)
-        known = ca.if_else(hit, 1, known)
-    x_ref = ca.vertcat(st[0], st[1], st[2], st[3], st[4], st[5])
-    u = ca.vertcat(st[4], st[5])
-    K = ca.DM(np.asarray(ctrl.K, dtype=float))
-    du = -ca.mtimes(K, ca.vertcat(x - x_ref, z))
-    lo, hi = (np.asarray(v, dtype=float) for v in box_limits(ctrl.cplant))
-    comps = [u[0], u[1]]
-    for k, j in enumerate(ins):
-        comps[j] = comps[j] + du[k]
-    sat = 0
-    for j in ins:
-        sat = sat + (comps[j] < lo[j]) + (comps[j] > hi[j])
-    u_out = ca.vertcat(*[ca.fmin(ca.fmax(comps[j], lo[j]), hi[j]) for j in range(2)])
-    err = ca.vertcat(*[x[i] - x_ref[i] for i in outs])
-    z_next = ca.if_else(sat == 0, z + float(ctrl.dt) * err, z)
-    outside = 0
-    for j in ins:
-        outside = outside + (u[j] < lo[j]) + (u[j] > hi[j])
-    status = ca.if_else(known, 0, ca.if_else(outside > 0, 1, ca.if_else(res <= _NEWTON_TOL, 0, 2)))
-    return ca.Function(name, [x, refm, z], [u_out, z_next, status], ["x", "ref", "z"],
-                       ["u", "z_next", "status"])
-
-
-def scenario_references(cplant, ctrl) -> list:
-    """The step targets of the closed-loop scenarios the loop tracks (reachable ones).
-
-    Parameters
-    ----------
-    cplant : ControlledPlant
-        The plant.
-    ctrl : LQRController
-        The design (its loop and trim).
-
-    Returns
-    -------
-    list of (float, float)
-        ``(theta_ref, v0_ref)`` of the heave and pitch steps.
-    """
-    from samara_ctrl.closed_loop.scenarios import check_scenario_loop, scenario_reference
-    from samara_ctrl.errors import SamaraError
-    refs = []
-    for scen in ("heave-step", "pitch-step"):
-        try:
-            check_scenario_loop(scen, ctrl.loop)
-            refs.append(tuple(float(v) for v in scenario_reference(scen, cplant, ctrl.trim,
-                                                                   ctrl.loop)[1]))
-        except SamaraError:
-            continue
-    return refs
-
-
-def _lqr_step(ctrl, references) -> dict:
-    outs, ins = list(ctrl.outputs), list(ctrl.inputs)
-    fn = lqr_step_function(ctrl, references)
-    shown = ", ".join(f"({a!r}, {b!r})" for a, b in references) or "none"
-    names = [OUTPUT_NAMES[i] for i in outs]
-    z_el = [(f"int_{n}_err", _INT_UNITS[n]) for n in names]
-    notes = [f"Loop {ctrl.loop!r}: moves {', '.join(INPUT_NAMES[j] for j in ins)}; tracks "
-             f"{', '.join(names)}.  Design point psi = {ctrl.trim.psi!r} rad, "
-             f"cd0 = {ctrl.trim.cd0!r}.",
-             "u = clip(u_ref - K [x - x_ref; z]) with (x_ref, u_ref) the steady state that",
-             f"holds ref (Newton, {NEWTON_ITERATIONS} iterations from the design point, on the",
-             "model's equilibrium equations); z_next = z + dt (y - ref) unless a moved input",
-             "saturated (conditional anti-windup), else z_next = z.  Keep z = z_next between",
-             "samples; z = 0 at start.",
-             "status: 0 ok; 1 the reference is not reachable within the actuator limits",
-             "(the Python controller raises UnreachableReference); 2 the target solve did",
-             "not converge.  u is the clipped law in every case: fall back when status != 0.",
-             "Targets stored from the Python controller (bit for bit its numbers) for the",
-             "design point and the references (theta_ref, v0_ref): " + shown + ";",
-             "any other reference is solved by the Newton iterations.",
-             "K = " + np.array2string(np.asarray(ctrl.K), precision=17, separator=", ",
-                                      max_line_width=76).replace("\n", "\n *     ")]
-    return {"name": fn.name(), "function": fn,
-            "title": f"LQR law (loop {ctrl.loop}) of {ctrl.cplant.params.name!r}",
-            "inputs": [("x", [(s, _UNITS[s]) for s in CL_STATES]),
-                       ("ref", [("theta_ref", "rad"), ("v0_ref", "m/s")]), ("z", z_el)],
-            "outputs": [("u", [(s, _UNITS[s]) for s in (INPUT_NAMES[0], INPUT_NAMES[1])]), ("z_next", z_el),
-                        ("status", [("status", "0 ok, 1 unreachable, 2 not converged")])],
-            "notes": notes, "samples": _lqr_samples(ctrl)}
-
-
-def _lqr_samples(ctrl, n: int = 1000, seed: int = 0) -> np.ndarray:
-    """Timing inputs: the trim perturbed, the trim's reference, random integrators."""
-    rng = np.random.default_rng(seed)
-    xe, _ = ctrl.cplant.equilibrium(ctrl.trim)
-    scale = np.array([0.05, 0.2, 2.0, 0.02, 0.02, 0.02])
-    x = xe + scale * rng.standard_normal((n, 6))
-    ref = np.tile([ctrl.trim.theta, ctrl.trim.v0], (n, 1))
-    z = 0.01 * rng.standard_normal((n, len(ctrl.outputs)))
-    return np.hstack([x, ref, z])
-
-
-# -- the other steps ----------------------------------------------------------------
-def _generic_step(fn: ca.Function, title: str, labels: dict, samples) -> dict:
-    def ports(n, name_of, size_of):
-        out = []
-        for k in range(n):
-            nm = name_of(k)
-            el = labels.get(nm) or [(f"{nm}[{i}]", "see the Python API") for i in range(size_of(k))]
-            out.append((nm, list(el)))
-        return out
-    return {"name": fn.name(), "function": fn, "title": title,
-            "inputs": ports(fn.n_in(), fn.name_in, fn.nnz_in),
-            "outputs": ports(fn.n_out(), fn.name_out, fn.nnz_out),
-            "notes": ["Inputs and outputs are dense, column-major (matrices column by column)."],
-            "samples": samples}
-
-
-def _dense(fn: ca.Function) -> ca.Function:
-    """``fn`` with dense inputs and outputs (a symmetric P, say, passed whole)."""
-    if all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and \
-            all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
-        return fn
-    ins = [ca.MX.sym(fn.name_in(i), *fn.size_in(i)) for i in range(fn.n_in())]
-    outs = [ca.densify(o) for o in fn.call(ins)]
-    return ca.Function(fn.name(), ins, outs, fn.name_in(), fn.name_out())
-
-
-def _mpc_step(spec, cplant, loop, dt) -> dict:
-    from . import mpc_solver
-    if not hasattr(mpc_solver.MPCSolver, "step_function"):
-        raise MPCExportUnavailable(
-            "--controller mpc needs the compiled RTI solver (MPCSolver.step_function(), one "
-            "CasADi function per RTI step); today's MPC step is a CasADi nlpsol plus Python "
-            "target handling, warm starts and fallback, not one code-generatable function; "
-            "export the LQR (--controller lqr) instead")
-    from .mpc import design_mpc
-    ctrl = design_mpc(cplant, loop, dt=dt)
-    fn = _dense(ctrl.solver.step_function())
-    return _generic_step(ca.Function("samara_mpc_step", [*fn.mx_in()], fn.call(fn.mx_in()),
-                                     fn.name_in(), fn.name_out()),
-                         f"MPC RTI step (loop {loop}) of {cplant.params.name!r}", {}, None)
-
-
-def _ekf_step(cplant, dt) -> dict:
-    try:
-        from samara_ctrl.estimation import ekf as ekf_mod
-    except ImportError:
-        raise InputError("--estimator ekf needs samara_ctrl.estimation.ekf, which this "
-                         "installation does not have") from None
-    sensors = getattr(ekf_mod, "default_sensors", None)
-    est = ekf_mod.EKF(cplant, sensors() if callable(sensors) else None, dt)
-    fn = _dense(est.function)
-    fn = ca.Function("samara_ekf_step", fn.mx_in(), fn.call(fn.mx_in()), fn.name_in(),
-                     fn.name_out())
-    return _generic_step(fn, f"EKF step of {cplant.params.name!r}", {}, None)
-
-
 # -- writing and building -------------------------------------------------------------
 def _generate(steps) -> tuple:
     opts = {"with_header": True, "main": False, "verbose": True}
@@ -406,16 +166,35 @@ def _run(cmd, cwd, what):
                                   f"{exc.returncode}" + (f": {msg[-1]}" if msg else "")) from None
 
 
-def _stack_usage(su_text: str, steps) -> dict:
+def _stack_usage(su_text: str, c_src: str, steps) -> dict:
+    """Deepest stack of each step: its frame plus the deepest chain of generated calls.
+
+    Frames from gcc's ``-fstack-usage``; the call graph from the generated
+    source (``casadi_fN(`` calls inside each function's body).  The small
+    helpers (``casadi_copy`` and the like, usually inlined) are left out.
+    """
     frames = {}
     for line in su_text.splitlines():
         parts = line.split("\t")
         if len(parts) >= 2:
-            fname = parts[0].rsplit(":", 1)[-1]
+            fname = parts[0].rsplit(":", 1)[-1].split(".")[0]
+            fname = fname.replace(f"{export_c.GENERATED}_", "casadi_", 1)
             frames[fname] = max(frames.get(fname, 0), int(parts[1]))
-    inner = re.compile(re.escape(export_c.GENERATED) + r"_f\d+")
-    shared = sum(v for k, v in frames.items() if inner.match(k))
-    return {st["name"]: frames[st["name"]] + shared for st in steps if st["name"] in frames}
+    heads = list(re.finditer(r"^(?:static int|CASADI_SYMBOL_EXPORT int) (\w+)\(", c_src, re.M))
+    calls = {}
+    for k, m in enumerate(heads):
+        end = heads[k + 1].start() if k + 1 < len(heads) else len(c_src)
+        body = c_src[m.end():end]
+        calls[m.group(1)] = set(re.findall(r"\b(casadi_f\d+)\(", body)) - {m.group(1)}
+    memo = {}
+
+    def depth(f):
+        if f not in memo:
+            memo[f] = 0
+            memo[f] = frames.get(f, 0) + max((depth(g) for g in calls.get(f, ())), default=0)
+        return memo[f]
+
+    return {st["name"]: depth(st["name"]) for st in steps if st["name"] in frames}
 
 
 def _size(obj: Path) -> dict:
@@ -432,7 +211,7 @@ def _size(obj: Path) -> dict:
 def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | None = None,
                       dt: float = 0.02, estimator: str | None = None, out,
                       force: bool = False, compile: bool = True, references=None,
-                      repeats: int = 20) -> ExportResult:
+                      qpsol: str = "hpipm", repeats: int = 20) -> ExportResult:
     """Write a controller (and estimator) as self-contained C into ``out``.
 
     Parameters
@@ -458,6 +237,9 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         LQR references whose Python targets are stored in the C step (see
         :func:`lqr_step_function`); default the closed-loop scenarios' step
         targets (:func:`scenario_references`).
+    qpsol : {"hpipm", "qrqp"}, optional
+        QP solver of the exported MPC step (HPIPM links ``libhpipm`` and
+        ``libblasfeo``; qrqp is plain generated C).
     repeats : int, optional
         Passes of the harness over the sample inputs when timing.
 
@@ -491,11 +273,11 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         ctrl = design_lqr(cplant, loop, dt=dt)
         refs = (scenario_references(cplant, ctrl) if references is None
                 else [tuple(float(v) for v in r) for r in references])
-        steps.append(_lqr_step(ctrl, refs))
+        steps.append(lqr_step(ctrl, refs))
     else:
-        steps.append(_mpc_step(spec, cplant, loop, dt))
+        steps.append(mpc_step(cplant, loop, dt, qpsol))
     if estimator == "ekf":
-        steps.append(_ekf_step(cplant, dt))
+        steps.append(ekf_step(cplant, dt))
     out = Path(out)
     sample_names = [f"{s['name']}_inputs.csv" for s in steps if s["samples"] is not None]
     sources = [f"{export_c.GENERATED}.c", f"{export_c.GENERATED}.h", export_c.CONTRACT,
@@ -509,7 +291,10 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         f = st["function"]
         st["work"] = tuple(int(v) for v in (f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w()))
     lo, hi = box_limits(cplant)
+    cflags = [f for st in steps for f in st.get("cflags", ())]
+    ldflags = [f for st in steps for f in st.get("ldflags", ())]
     meta = {"specimen": cplant.params.name, "dt": dt, "casadi": ca.__version__,
+            "cflags": cflags, "ldflags": ldflags,
             "limits": {"psi_cmd": (float(lo[0]), float(hi[0]), "rad"),
                        "cd0_cmd": (float(lo[1]), float(hi[1]), "1")}}
     c_src, h_src = _generate(steps)
@@ -542,21 +327,21 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
             + f"; the C sources are written in {out}; install gcc (e.g. apt-get install gcc, "
             "or build-essential) or set $CC to a C compiler, then build as README.txt says, "
             "or export with --no-compile")
-    _build(res, steps, paths, manifest, cc, repeats)
+    _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags)
     return res
 
 
-def _build(res, steps, paths, manifest, cc, repeats):
+def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
     out = res.out
     obj, exe = paths[f"{export_c.GENERATED}.o"], paths["harness"]
     tmp_obj = out / f".{obj.name}.tmp.o"
     tmp_exe = out / ".harness.tmp"
     su = out / f".{obj.name}.tmp.su"
     try:
-        _run([*cc, *_CFLAGS, "-fstack-usage", "-c", f"{export_c.GENERATED}.c", "-o",
+        _run([*cc, *_CFLAGS, *cflags, "-fstack-usage", "-c", f"{export_c.GENERATED}.c", "-o",
               tmp_obj.name], out, "compiling the generated code")
-        _run([*cc, *_CFLAGS, export_c.HARNESS, tmp_obj.name, "-o", tmp_exe.name, "-lm"], out,
-             "compiling the harness")
+        _run([*cc, *_CFLAGS, *cflags, export_c.HARNESS, tmp_obj.name, "-o", tmp_exe.name,
+              *ldflags, "-lm"], out, "compiling the harness")
         os.replace(tmp_obj, obj)
         os.replace(tmp_exe, exe)
         built = [obj, exe]
@@ -564,7 +349,8 @@ def _build(res, steps, paths, manifest, cc, repeats):
             text = su.read_text()
             atomic_write_text(paths[f"{export_c.GENERATED}.su"], text)
             built.append(paths[f"{export_c.GENERATED}.su"])
-            res.stack_bytes = _stack_usage(text, steps)
+            res.stack_bytes = _stack_usage(
+                text, (out / f"{export_c.GENERATED}.c").read_text(), steps)
     finally:
         for p in (tmp_obj, tmp_exe, su):
             p.unlink(missing_ok=True)

@@ -260,11 +260,20 @@ def readme(steps, meta: dict, files) -> str:
         lines.append("    inputs:  " + ", ".join(f"{n} ({len(e)})" for n, e in st["inputs"]))
         lines.append("    outputs: " + ", ".join(f"{n} ({len(e)})" for n, e in st["outputs"]))
     first = steps[0]["name"]
+    cf = " ".join(meta.get("cflags", ()))
+    lf = " ".join(meta.get("ldflags", ()))
     lines += ["", "Build and run:",
-              f"  cc -O2 -std=c99 -c {GENERATED}.c -o {GENERATED}.o",
-              f"  cc -O2 -std=c99 {HARNESS} {GENERATED}.o -o harness -lm",
+              f"  cc -O2 -std=c99 {cf + ' ' if cf else ''}-c {GENERATED}.c -o {GENERATED}.o",
+              f"  cc -O2 -std=c99 {cf + ' ' if cf else ''}{HARNESS} {GENERATED}.o -o harness "
+              f"{lf + ' ' if lf else ''}-lm",
               f"  ./harness {first} {first}_inputs.csv {first}_outputs.csv 20", "",
               "The harness prints the median and p99 time of one call.  The step is pure:",
               "its state (the LQR's integrator z) is an input and an output, so the",
-              "caller keeps it between samples (z = z_next).", ""]
+              "caller keeps it between samples (z = z_next)."]
+    if lf:
+        lines += ["", "The MPC step calls HPIPM: the flags above point at the libhpipm and",
+                  "libblasfeo of the CasADi installation used for the export; on the flight",
+                  "computer build HPIPM and BLASFEO (github.com/giaf/hpipm, /blasfeo) and link",
+                  "those instead (or export with the qrqp QP solver: plain C)."]
+    lines.append("")
     return "\n".join(lines)

@@ -59,6 +59,9 @@ def add_parser(sub) -> None:
                     metavar="THETA_DEG,V0",
                     help="an LQR reference whose Python target is stored in the C step "
                          "(repeatable; default the heave- and pitch-step targets)")
+    sp.add_argument("--qpsol", choices=["hpipm", "qrqp"], default="hpipm",
+                    help="QP solver of the exported MPC step (default hpipm, which links "
+                         "libhpipm/libblasfeo; qrqp is plain C)")
     sp.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sp.add_argument("--force", action="store_true",
                     help="replace files in DIR that an earlier export did not write")
@@ -84,7 +87,8 @@ def cmd_export(args) -> int:
         raise InputError(f"--dt must be a positive number of seconds, got {args.dt!r}")
     res = export_controller(args.specimen, args.controller, loop=args.loop, dt=args.dt,
                             estimator=args.estimator, out=args.out, force=args.force,
-                            compile=not args.no_compile, references=args.reference)
+                            compile=not args.no_compile, references=args.reference,
+                            qpsol=args.qpsol)
     print(f"exported {', '.join(res.steps)} ({args.specimen}, loop {args.loop}, "
           f"dt {args.dt:g} s) to {res.out}")
     print(res.summary())

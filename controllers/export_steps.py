@@ -1,0 +1,245 @@
+"""The MPC and EKF steps of the C export: their functions, contracts and recorded inputs.
+
+``samara_mpc_step`` is :meth:`MPCSolver.step_function
+<samara_ctrl.controllers.mpc_solver.MPCSolver.step_function>` (the compiled
+RTI step) and ``samara_ekf_step`` the ``function`` of
+:class:`samara_ctrl.estimation.ekf.EKF`; :func:`record_mpc_inputs` and
+:func:`record_ekf_inputs` record their inputs in a Python closed-loop run
+(the harness's sample inputs and the tests' recorded inputs).  Used by
+:mod:`samara_ctrl.controllers.export`.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from samara_ctrl.errors import InputError
+
+__all__ = ["MPCExportUnavailable", "mpc_step", "ekf_step", "record_mpc_inputs",
+           "record_ekf_inputs"]
+
+
+class MPCExportUnavailable(InputError):
+    """``controller="mpc"`` without a code-generatable MPC step (the message says what is needed)."""
+
+
+def _generic_step(fn: ca.Function, title: str, labels: dict, samples, notes=()) -> dict:
+    def ports(n, name_of, size_of):
+        out = []
+        for k in range(n):
+            nm = name_of(k)
+            el = labels.get(nm) or [(f"{nm}[{i}]", "see the Python API") for i in range(size_of(k))]
+            out.append((nm, list(el)))
+        return out
+    return {"name": fn.name(), "function": fn, "title": title,
+            "inputs": ports(fn.n_in(), fn.name_in, fn.nnz_in),
+            "outputs": ports(fn.n_out(), fn.name_out, fn.nnz_out),
+            "notes": ["Inputs and outputs are dense, column-major (matrices column by column).",
+                      *notes],
+            "samples": samples}
+
+
+def _renamed(fn: ca.Function, name: str) -> ca.Function:
+    """``fn`` under the C symbol ``name``, with dense inputs and outputs."""
+    ins = [ca.MX.sym(fn.name_in(i), *fn.size_in(i)) for i in range(fn.n_in())]
+    outs = [ca.densify(o) for o in fn.call(ins)]
+    return ca.Function(name, ins, outs, fn.name_in(), fn.name_out())
+
+
+def _matrix(name, n, unit):
+    return [(f"{name}[{i},{j}]", unit) for j in range(n) for i in range(n)]
+
+
+def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float = 1.0) -> dict:
+    """The MPC's compiled RTI step as an exported step (function, contract, recorded inputs).
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        The plant.
+    loop : str
+        The loop.
+    dt : float
+        Sample time (s).
+    qpsol : {"hpipm", "qrqp"}
+        The QP solver inside the step (HPIPM links ``libhpipm``/``libblasfeo``;
+        qrqp is plain generated C).
+    t_end : float
+        Length of the heave-step run whose step inputs are the sample inputs (s).
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    MPCExportUnavailable
+        When the MPC solver has no ``step_function``.
+    """
+    from . import mpc_solver
+    from .actuators import CL_STATES
+    from .loops import INPUT_NAMES, OUTPUT_NAMES
+    if not hasattr(mpc_solver.MPCSolver, "step_function"):
+        raise MPCExportUnavailable(
+            "--controller mpc needs the compiled RTI solver (MPCSolver.step_function(), one "
+            "CasADi function per RTI step); today's MPC step is a CasADi nlpsol plus Python "
+            "target handling, warm starts and fallback, not one code-generatable function; "
+            "export the LQR (--controller lqr) instead")
+    if qpsol not in ("hpipm", "qrqp"):
+        raise InputError(f"the exported MPC step's QP solver must be 'hpipm' or 'qrqp', "
+                         f"got {qpsol!r}")
+    from .export_lqr import UNITS
+    from .mpc import MPCController
+    from .rti import hpipm_flags
+    ctrl = MPCController(cplant, loop, dt=dt, solver="rti-compiled", qpsol=qpsol, codegen=False)
+    s = ctrl.ocp_solver
+    fn = _renamed(s.step_function(), "samara_mpc_step")
+    states = [(n, UNITS[n]) for n in CL_STATES]
+    v = [(f"last_{INPUT_NAMES[j]}", UNITS[INPUT_NAMES[j]]) for j in s.inputs]
+    z = [(f"int_{OUTPUT_NAMES[i]}_err", "rad s" if i == 0 else "m") for i in s.outputs]
+    labels = {"a0": states + v + z, "x_ref": states,
+              "u_ref": [("psi_ref", "rad"), ("cd0_ref", "1")],
+              "P": _matrix("P", s.na, "terminal weight"), "wind": [("w", "m/s")]}
+    labels["u0"] = [(INPUT_NAMES[j], UNITS[INPUT_NAMES[j]]) for j in s.inputs]
+    labels["status"] = [("status", "0 ok, 1 QP infeasible, 2 non-finite: fall back")]
+    notes = [f"Horizon N = {s.N}, {s.nw} decision variables, {s.ng} constraints, QP solver "
+             f"{qpsol}.", "Warm start: w0, lam_x0, lam_g0 = the previous call's w_next,",
+             "lam_x_next, lam_g_next; cold start w0 = a0 held along the horizon, zero",
+             "multipliers.  x_ref, u_ref, P: the target of the reference and its terminal",
+             "weight (from the Python MPC's target table; constant for a constant reference)."]
+    if qpsol == "hpipm":
+        notes += ["Links against HPIPM and BLASFEO (libhpipm, libblasfeo: CasADi's package",
+                  "folder, or github.com/giaf/hpipm + blasfeo); see README.txt."]
+    st = _generic_step(fn, f"MPC RTI step (loop {loop}) of {cplant.params.name!r}", labels,
+                       record_mpc_inputs(ctrl, t_end=t_end), notes)
+    if qpsol == "hpipm":
+        flags = hpipm_flags().split()
+        st["cflags"] = [f for f in flags if f.startswith("-I")]
+        st["ldflags"] = [f for f in flags if not f.startswith("-I")]
+    return st
+
+
+def record_mpc_inputs(ctrl, scenario: str = "heave-step", t_end: float = 1.0) -> np.ndarray:
+    """The inputs of every RTI step in a Python closed-loop run, one row per call.
+
+    Parameters
+    ----------
+    ctrl : MPCController
+        With ``solver="rti-compiled"`` (its step is called once per sample).
+    scenario : str, optional
+        Reference of the run (default the heave step).
+    t_end : float, optional
+        Length (s).
+
+    Returns
+    -------
+    ndarray, shape (calls, sum of input sizes)
+        The step's inputs concatenated in order (matrices column-major).
+    """
+    from samara_ctrl.closed_loop import simulate_closed_loop
+    from samara_ctrl.closed_loop.scenarios import scenario_reference
+    solver = ctrl.ocp_solver
+    inner, rows = solver._step, []
+
+    def rec(*args):
+        rows.append(np.concatenate([np.asarray(a, dtype=float).ravel(order="F") for a in args]))
+        return inner(*args)
+
+    ref, _ = scenario_reference(scenario, ctrl.cplant, ctrl.trim, ctrl.loop)
+    solver._step = rec
+    try:
+        simulate_closed_loop(ctrl.cplant, ctrl, t_end, dt=ctrl.dt, trim=ctrl.trim, reference=ref)
+    finally:
+        solver._step = inner
+    return np.array(rows)
+
+
+def ekf_step(cplant, dt: float, *, t_end: float = 2.0) -> dict:
+    """The EKF step (:class:`samara_ctrl.estimation.ekf.EKF`) as an exported step.
+
+    Parameters
+    ----------
+    cplant : ControlledPlant
+        The plant.
+    dt : float
+        Sample time (s).
+    t_end : float
+        Length of the recorded run that gives the sample inputs (s).
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    InputError
+        When this installation has no ``samara_ctrl.estimation.ekf``.
+    """
+    try:
+        from samara_ctrl.estimation.ekf import EKF
+    except ImportError:
+        raise InputError("--estimator ekf needs samara_ctrl.estimation.ekf, which this "
+                         "installation does not have") from None
+    est = EKF(cplant, None, dt)
+    fn = _renamed(est.function, "samara_ekf_step")
+    xs = [(n, "filter state") for n in est.state_names]
+    ys = [(c, "sensor unit") for c in est.channels]
+    labels = {"xhat": xs, "xhat_next": xs, "P": _matrix("P", est.n, "covariance"),
+              "P_next": _matrix("P_next", est.n, "covariance"),
+              "u": [("psi_cmd", "rad"), ("cd0_cmd", "1")], "y": ys, "innovation": ys,
+              "q": [(f"q_{n}", "unit^2/s") for n in est.state_names],
+              "r": [(f"r_{c}", "unit^2; <= 0: no new sample") for c in est.channels],
+              "S": _matrix("S", est.m, "innovation covariance")}
+    notes = [f"Sensors {est.sensors.name!r}; filter states {', '.join(est.state_names)}.",
+             "A channel without a new sample: r <= 0 and y = 0 (its row is masked)."]
+    return _generic_step(fn, f"EKF step of {cplant.params.name!r}", labels,
+                         record_ekf_inputs(est, t_end=t_end), notes)
+
+
+def record_ekf_inputs(est, t_end: float = 2.0, seed: int = 0) -> np.ndarray:
+    """The EKF's step inputs along a heave step of the LQR (mimo), measured by its sensors.
+
+    Parameters
+    ----------
+    est : EKF
+        The filter (reset first; its ``function`` is called once per sample).
+    t_end : float, optional
+        Length (s).
+    seed : int, optional
+        Sensor-noise seed.
+
+    Returns
+    -------
+    ndarray, shape (samples, sum of input sizes)
+    """
+    from samara_ctrl.closed_loop import simulate_closed_loop
+    from samara_ctrl.closed_loop.scenarios import scenario_reference
+    from samara_ctrl.estimation.sensors import SensorBank, measure
+    from .lqr import design_lqr
+    cplant = est.cplant
+    ctrl = design_lqr(cplant, "mimo", dt=est.dt)
+    ref, _ = scenario_reference("heave-step", cplant, ctrl.trim, "mimo")
+    res = simulate_closed_loop(cplant, ctrl, t_end, dt=est.dt, trim=ctrl.trim, reference=ref)
+    t, X = np.asarray(res.response.time), np.asarray(res.response.states)[:6]
+    alt = np.concatenate([[0.0], np.cumsum(0.5 * (X[3, 1:] + X[3, :-1]) * np.diff(t))])
+    bank, rng = SensorBank(est.sensors, cplant, est.dt), np.random.default_rng(seed)
+    inner, rows = est.function, []
+
+    def rec(*args):
+        rows.append(np.concatenate([np.asarray(a, dtype=float).ravel(order="F") for a in args]))
+        return inner(*args)
+
+    est.reset()
+    est.function = rec
+    u_prev = np.asarray(cplant.equilibrium(ctrl.trim)[1][:2], dtype=float)
+    try:
+        for k, tk in enumerate(res.t_samples):
+            xt = [np.interp(tk, t, X[i]) for i in range(6)]
+            y = measure(bank, np.array(xt + [np.interp(tk, t, alt), 0.0]), k * est.dt, rng)
+            est.step(u_prev, y)
+            u_prev = np.asarray(res.u_samples[:, k], dtype=float)
+    finally:
+        est.function = inner
+        est.reset()
+    return np.array(rows)
