@@ -244,7 +244,7 @@ class MPCController(_Targeting):
 
         A cold start (the state repeated along the horizon), predicted with the
         vertical wind ``w``.  For ``"rti"`` ``iterations`` Gauss-Newton steps
-        are taken (each re-linearising at the previous result), converging to
+        (and ``"rti-compiled"``) are taken (each re-linearising at the previous result), converging to
         the NLP solution.
 
         Parameters
@@ -278,7 +278,7 @@ class MPCController(_Targeting):
         a0, pv = s.layout.parameters(x, v0, zz, x_ref, u_ref, P, w)
         sol, lx, lg = s.layout.cold_guess(a0), np.zeros(s.nw), np.zeros(s.ng)
         total = 0
-        for _ in range(max(1, int(iterations)) if self.solver == "rti" else 1):
+        for _ in range(max(1, int(iterations)) if self.solver in ("rti", "rti-compiled") else 1):
             sol, lx, lg, it, status, _ = s.solve(pv, v0, sol, lx, lg)
             total += it
         X, U = s.layout.unpack(sol, u_ref)
@@ -333,17 +333,8 @@ class MPCController(_Targeting):
         """Gauss-Newton fit of the wind to the last one-step prediction error."""
         if not self.problem.estimate_wind or self._x_prev is None:
             return
-        wh = self.w_hat
-        W = np.diag(self.ocp_solver.Q)
-        F_dw = self.ocp_solver.F_dw
-        for _ in range(2):
-            xn, g = (np.asarray(m, dtype=float).ravel()
-                     for m in F_dw(self._x_prev, self._u_prev, wh))
-            den = float(g @ (W * g))
-            if not (np.all(np.isfinite(xn)) and np.isfinite(den) and den > 0):
-                return
-            wh = wh + float(g @ (W * (x - xn))) / den
-        if math.isfinite(wh):
+        wh = self.ocp_solver.fit_wind(self._x_prev, self._u_prev, self.w_hat, x)
+        if wh is not None and math.isfinite(wh):
             self.w_hat = float(np.clip(wh, -_WIND_MAX, _WIND_MAX))
 
     def _solve_step(self, pv, v0, cold):

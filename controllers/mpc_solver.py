@@ -42,7 +42,10 @@ from samara_ctrl.errors import SolverError
 from .actuators import CL_STATES
 from .loops import INPUT_NAMES, OUTPUT_NAMES, box_limits, channels, rate_limits
 from .transcription import ShootingLayout
+from . import codegen
+from .ocp import CODEGEN_QP_SOLVERS, DEFAULT_QPSOL
 from .prediction import compiled_stage_function, stage_function, stage_jacobian, wind_sensitivity
+from .rti import build_rti_step, call_step, compile_rti_step, wind_fit_function
 
 __all__ = ["MPCSolver", "StepFailure", "StepSolution"]
 
@@ -56,8 +59,15 @@ _OK_STATUS = {
     "sqp": {"Solve_Succeeded", "Search_Direction_Becomes_Too_Small"},
     "rti": {"Solve_Succeeded", "Maximum_Iterations_Exceeded"},
     "fatrop": {"0"},
+    "rti-compiled": {"Solve_Succeeded"},
 }
 MOVE_TOL = 1e-6
+#: HPIPM's residual tolerances in the compiled RTI step: at ``1e-8`` (``"rti"``)
+#: HPIPM stalls at its iteration limit on most steps (a status ``"rti"``
+#: ignores, a failed call in generated code); at ``1e-7`` it converges in
+#: about 12 iterations to the same first move (measured: 1e-14 apart).
+RTI_QP_TOL = 1e-7
+_HPIPM_RES = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
 #: A first move outside the limits by at most this fraction of the per-sample
 #: move (or of the box width without a rate limit) is a QP tolerance: clipped
 #: and counted; beyond it the step has failed (fallback).
@@ -162,20 +172,41 @@ class MPCSolver:
         self.F = F_sx
         self.F_jac = stage_jacobian(F_sx)
         self.F_dw = wind_sensitivity(F_sx)
-        F = compiled_stage_function(F_sx, st.cflags) if (
-            self.solver != "ipopt" and st.codegen) else F_sx
+        fast = self.solver not in ("ipopt", "rti-compiled") and st.codegen
+        F = compiled_stage_function(F_sx, st.cflags) if fast else F_sx
         self.compiled = F is not F_sx
-        threads = max(1, int(st.threads))
+        threads = 1 if self.solver == "rti-compiled" else max(1, int(st.threads))
         Fmap = F.map(N, "serial") if threads == 1 else F.map(N, "thread", threads)
 
         # FATROP wants x_{k+1} - F(x_k, u_k), HPIPM F(x_k, u_k) - x_{k+1}
         gap_sign = -1.0 if self.solver == "fatrop" else 1.0
+        nlp, eq = self._transcribe(Fmap, gap_sign)
+        self.cost = ca.Function("mpc_cost", [nlp["x"], nlp["p"]], [nlp["f"]])
+        self._step = self._step_sym = self._wind_fit = None
+        if self.solver == "rti-compiled":
+            self.nlpsol = None
+            self._step_sym = self._build_step(nlp, Fmap, gap_sign)
+            self._step = self._step_sym
+            if st.codegen:
+                self._step = compile_rti_step(self._step_sym, st.qp_solver, st.cflags)
+                self.compiled = self._step is not self._step_sym
+                fit = wind_fit_function(self.F_dw, np.diag(self.Q))
+                self._wind_fit = codegen.compile_source(fit.name(), codegen.generate_source(
+                    [fit], fit.name()), fit, st.cflags, what="wind estimate")
+        else:
+            self.nlpsol = self._nlpsol(nlp, eq, Fmap, gap_sign)
 
+    def _transcribe(self, Fmap, gap_sign):
+        """The NLP ``{"x", "p", "f", "g"}`` (MX) and which rows of ``g`` are equalities;
+        sets the bounds and the layout's constraint rows."""
+        pb, lay, N = self.problem, self.layout, self.N
+        nx, nu, na = lay.nx, lay.nu, lay.na
         has_rate = bool(np.any(np.isfinite(self.max_move[self.inputs])))
         mm = self.max_move[self.inputs]
-        w, p, G, dV, J, init = lay.transcribe(ca.MX, Fmap, gap_sign, weights)
+        w, p, G, dV, J, init = lay.transcribe(ca.MX, Fmap, gap_sign, self._wts)
         # stage-wise constraint order (as HPIPM / FATROP need): gap_k, [init], [rate_k]
         g, lbg, ubg, eq = [], [], [], []
+        lay.ig_gap, lay.ig_rate = [], []
         row = 0
         for k in range(N):
             g.append(G[:, k])
@@ -215,10 +246,82 @@ class MPCSolver:
             if k < N:
                 lbw[lay._iu[k]], ubw[lay._iu[k]] = lo_m, hi_m
         self._lbw, self._ubw = lbw, ubw
+        return {"x": w, "p": p, "f": J, "g": g}, eq
 
-        nlp = {"x": w, "p": p, "f": J, "g": g}
-        self.cost = ca.Function("mpc_cost", [w, p], [J])
-        self.nlpsol = self._nlpsol(nlp, eq, Fmap, gap_sign)
+    def _gn_hessian(self, Fmap, gap_sign):
+        """``(w, p) -> H``: the Gauss-Newton Hessian (the cost's; constant in w)."""
+        ws, ps, _, _, Js, _ = self.layout.transcribe(ca.SX, Fmap, gap_sign, self._wts)
+        return ca.Function("mpc_cost_hess", [ws, ps], [ca.hessian(Js, ws)[0]])
+
+    def _build_step(self, nlp, Fmap, gap_sign):
+        qpsol = self.settings.qp_solver if self.settings.qp_solver in CODEGEN_QP_SOLVERS \
+            else DEFAULT_QPSOL
+        opts = self._qp_options(qpsol)
+        if qpsol == "hpipm":         # a generated HPIPM fails the call unless it converged
+            opts["hpipm"].update({k: RTI_QP_TOL for k in _HPIPM_RES})
+        if self.solver == "rti-compiled":
+            opts.update(self.settings.solver_options or {})
+        return build_rti_step(nlp, self._gn_hessian(Fmap, gap_sign),
+                              (self._lbw, self._ubw, self._lbg, self._ubg), self.layout,
+                              qpsol, opts)
+
+    def fit_wind(self, x_prev, u_prev, w_hat, x):
+        """Two Gauss-Newton steps fitting the wind to the last one-step prediction error.
+
+        Parameters
+        ----------
+        x_prev, u_prev : ndarray
+            The last sample's state and applied command.
+        w_hat : float
+            The current estimate (m/s), the first iterate.
+        x : ndarray
+            The state measured now.
+
+        Returns
+        -------
+        float or None
+            The new estimate, None when a step met non-finite numbers or a
+            zero sensitivity (keep the old one).
+        """
+        if self._wind_fit is not None:
+            wh, ok = self._wind_fit(x_prev, u_prev, w_hat, x)
+            return float(wh) if float(ok) else None
+        wh = w_hat
+        W = np.diag(self.Q)
+        for _ in range(2):
+            xn, g = (np.asarray(m, dtype=float).ravel() for m in self.F_dw(x_prev, u_prev, wh))
+            den = float(g @ (W * g))
+            if not (np.all(np.isfinite(xn)) and np.isfinite(den) and den > 0):
+                return None
+            wh = wh + float(g @ (W * (x - xn))) / den
+        return wh
+
+    def step_function(self) -> ca.Function:
+        """The RTI step as one code-generatable CasADi function (built on first call).
+
+        Linearisation at the warm start, the QP (HPIPM, or qrqp if that is
+        the settings' QP solver) and the shift, for any solver setting of
+        this problem (``"rti-compiled"`` runs its compiled form).  No
+        compiled externals inside: export it with
+        :func:`~samara_ctrl.controllers.rti.generate_step_source` (not
+        ``.generate()``: see there) and build with
+        :func:`~samara_ctrl.controllers.rti.hpipm_flags`.  Signature (module
+        doc of :mod:`samara_ctrl.controllers.rti`)::
+
+            rti_step(a0[na], x_ref[6], u_ref[2], P[na x na], wind[1],
+                     w0[nw], lam_x0[nw], lam_g0[ng])
+                -> (u0[nu], w_next[nw], lam_x_next[nw], lam_g_next[ng], status[1],
+                    w[nw], lam_x[nw], lam_g[ng])
+
+        Returns
+        -------
+        casadi.Function
+        """
+        if self._step_sym is None:
+            F_sx = self.F
+            nlp, _ = self._transcribe(F_sx.map(self.N, "serial"), 1.0)
+            self._step_sym = self._build_step(nlp, F_sx.map(self.N, "serial"), 1.0)
+        return self._step_sym
 
     def _nlpsol(self, nlp, eq, Fmap, gap_sign):
         st = self.settings
@@ -247,8 +350,7 @@ class MPCSolver:
             return ca.nlpsol("mpc_fatrop", "fatrop", nlp, opts)
         # rti / sqp: Gauss-Newton Hessian = the cost's Hessian (constant in w, depends on P)
         w, p = nlp["x"], nlp["p"]
-        ws, ps, _, _, Js, _ = self.layout.transcribe(ca.SX, Fmap, gap_sign, self._wts)
-        Hc = ca.Function("mpc_cost_hess", [ws, ps], [ca.hessian(Js, ws)[0]])
+        Hc = self._gn_hessian(Fmap, gap_sign)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
         hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * Hc(w, p)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
@@ -261,8 +363,9 @@ class MPCSolver:
         opts.update(extra)
         return ca.nlpsol(f"mpc_{self.solver}", "sqpmethod", nlp, opts)
 
-    def _qp_options(self):
-        N, na, nu, qpsol = self.N, self.na, self.nu, self.settings.qp_solver
+    def _qp_options(self, qpsol=None):
+        N, na, nu = self.N, self.na, self.nu
+        qpsol = qpsol or self.settings.qp_solver
         if qpsol == "qrqp":
             return {"print_iter": False, "print_header": False, "print_info": False,
                     "error_on_fail": False, "max_iter": 200}
@@ -361,17 +464,21 @@ class MPCSolver:
         StepFailure
             Kind ``"nan"``, ``"solver"`` or ``"move"``.
         """
-        sol = self.nlpsol(x0=w0, p=pv, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg,
-                          ubg=self._ubg, lam_x0=lam_x0, lam_g0=lam_g0)
-        st = self.nlpsol.stats()
-        status = str(st.get("return_status", ""))
-        iters = int(st.get("iter_count", -1))
-        self.last_status = status
-        w = np.asarray(sol["x"]).ravel()
-        if not np.all(np.isfinite(w)):
-            raise StepFailure("nan", f"non-finite solution (solver status {status!r})")
-        if status not in _OK_STATUS[self.solver]:
-            raise StepFailure("solver", f"solver status {status!r} after {iters} iterations")
+        if self._step is not None:
+            w, lam_x, lam_g, iters, status = self._rti_step(pv, w0, lam_x0, lam_g0)
+        else:
+            sol = self.nlpsol(x0=w0, p=pv, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg,
+                              ubg=self._ubg, lam_x0=lam_x0, lam_g0=lam_g0)
+            st = self.nlpsol.stats()
+            status = str(st.get("return_status", ""))
+            iters = int(st.get("iter_count", -1))
+            self.last_status = status
+            w = np.asarray(sol["x"]).ravel()
+            lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+            if not np.all(np.isfinite(w)):
+                raise StepFailure("nan", f"non-finite solution (solver status {status!r})")
+            if status not in _OK_STATUS[self.solver]:
+                raise StepFailure("solver", f"solver status {status!r} after {iters} iterations")
         um = w[self.layout._iu[0]]
         lo, hi = self.lower[self.inputs], self.upper[self.inputs]
         mm = self.max_move[self.inputs]
@@ -387,8 +494,18 @@ class MPCSolver:
             clipped = True
         else:
             clipped = False
-        return StepSolution(w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
-                            iters, status, clipped)
+        return StepSolution(w, lam_x, lam_g, iters, status, clipped)
+
+    def _rti_step(self, pv, w0, lam_x0, lam_g0):
+        """One call of the compiled RTI step; its failure raises :class:`StepFailure`."""
+        w, lam_x, lam_g, flag, status = call_step(self._step, pv, self.na, self.nx, w0, lam_x0,
+                                                  lam_g0)
+        self.last_status = status
+        if flag not in (0, 2):
+            raise StepFailure("solver", f"RTI step status {status!r} (flag {flag})")
+        if flag == 2 or not np.all(np.isfinite(w)):
+            raise StepFailure("nan", f"non-finite RTI step (status {status!r})")
+        return w, lam_x, lam_g, 1, status
 
     def __repr__(self):
         qp = self.settings.qp_solver

@@ -26,7 +26,15 @@ fails there with its name.  Solvers (``solver=``):
               shifted previous solution, primal and dual - the default;
 ``"sqp"``     the same ``sqpmethod`` iterated to convergence;
 ``"fatrop"``  FATROP (structure-exploiting interior point, Riccati linear
-              algebra) with the Gauss-Newton Hessian, converged each sample.
+              algebra) with the Gauss-Newton Hessian, converged each sample;
+``"rti-compiled"``  the same real-time iteration as ``"rti"`` (same QP, so the
+              same step to the QP tolerance) as ONE compiled function per
+              sample: linearisation, the HPIPM QP and the shift generated as C
+              together (:mod:`samara_ctrl.controllers.rti`,
+              :meth:`~samara_ctrl.controllers.mpc_solver.MPCSolver.step_function`),
+              called once per sample with no Python per stage; its QP solver is
+              ``"hpipm"`` (default) or ``"qrqp"``, ``max_iter`` must be 1, and
+              ``solver_options`` are QP-solver (conic) options.
 
 ``"rti"`` / ``"sqp"`` take ``qpsol`` = ``"hpipm"`` (structure-exploiting
 interior point with Riccati recursion, the default), ``"qrqp"`` (CasADi's
@@ -58,19 +66,22 @@ from samara_ctrl.errors import InputError, InputTypeError
 from .loops import DEFAULT_MPC_SCALES, MIMO_SCALES, channels, check_actuator_range, check_loop
 
 __all__ = ["MPCProblem", "SolverSettings", "build_solver", "split_options", "resolve_trim", "SOLVERS",
-           "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL"]
+           "DEFAULT_SOLVER", "QP_SOLVERS", "DEFAULT_QPSOL", "CODEGEN_QP_SOLVERS"]
 
 #: Solver options offered by :class:`SolverSettings`.
-SOLVERS = ("ipopt", "rti", "sqp", "fatrop")
+SOLVERS = ("ipopt", "rti", "sqp", "fatrop", "rti-compiled")
 #: Default solver: the fastest option in ``benchmarks/bench_mpc.py``.
 DEFAULT_SOLVER = "rti"
 #: QP solvers accepted by ``"rti"`` / ``"sqp"``.
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
+#: QP solvers that CasADi generates C for (``"rti-compiled"``).
+CODEGEN_QP_SOLVERS = ("hpipm", "qrqp")
 #: Default QP solver of ``"rti"`` / ``"sqp"``.
 DEFAULT_QPSOL = "hpipm"
 #: Iteration limit per solver when ``max_iter`` is not given.
-DEFAULT_MAX_ITER = {"rti": 1, "sqp": 50, "ipopt": 100, "fatrop": 100}
+DEFAULT_MAX_ITER = {"rti": 1, "sqp": 50, "ipopt": 100, "fatrop": 100, "rti-compiled": 1}
 _FALLBACKS = ("lqr", "hold")
+_QP_TAKERS = ("rti", "sqp", "rti-compiled")
 
 
 def _count(name, val, what):
@@ -187,10 +198,11 @@ class SolverSettings:
 
     Parameters
     ----------
-    solver : {"rti", "sqp", "fatrop", "ipopt"}
+    solver : {"rti", "sqp", "fatrop", "ipopt", "rti-compiled"}
         NLP solver (see the module doc); default :data:`DEFAULT_SOLVER`.
     qpsol : {"hpipm", "qrqp", "osqp"}, optional
-        QP solver of ``"rti"`` / ``"sqp"`` (default :data:`DEFAULT_QPSOL`).
+        QP solver of ``"rti"`` / ``"sqp"`` (default :data:`DEFAULT_QPSOL`);
+        ``"hpipm"`` or ``"qrqp"`` for ``"rti-compiled"``.
     max_iter : int, optional
         Iteration limit (default 1 for ``"rti"``, 50 for ``"sqp"``, 100 for
         ``"ipopt"`` and ``"fatrop"``).
@@ -234,13 +246,19 @@ class SolverSettings:
             raise InputError(f"unknown solver {self.solver!r}; use one of {SOLVERS}")
         if self.fallback not in _FALLBACKS:
             raise InputError(f"fallback must be 'hold' or 'lqr', got {self.fallback!r}")
-        if self.solver in ("rti", "sqp"):
+        if self.solver in _QP_TAKERS:
             if self.qpsol is not None and self.qpsol not in QP_SOLVERS:
                 raise InputError(f"unknown qpsol {self.qpsol!r}; use one of {QP_SOLVERS}")
+            if self.solver == "rti-compiled" and self.qp_solver not in CODEGEN_QP_SOLVERS:
+                raise InputError(f"qpsol {self.qpsol!r} cannot be compiled into the "
+                                 f"'rti-compiled' step; use one of {CODEGEN_QP_SOLVERS}")
         elif self.qpsol is not None:
-            raise InputError(f"qpsol applies to 'rti' and 'sqp' only, not {self.solver!r}")
+            raise InputError(f"qpsol applies to {_QP_TAKERS} only, not {self.solver!r}")
         if self.max_iter is not None:
             set_(self, "max_iter", _count("max_iter", self.max_iter, what))
+            if self.solver == "rti-compiled" and self.max_iter != 1:
+                raise InputError(f"max_iter of 'rti-compiled' is one QP per sample (1), "
+                                 f"got {self.max_iter!r}")
         set_(self, "threads", max(1, int(real("threads", self.threads, integer=True, what=what))))
         if not isinstance(self.cflags, str):
             raise InputTypeError(f"{what} 'cflags' must be a string, got {self.cflags!r}")
@@ -255,7 +273,7 @@ class SolverSettings:
     @property
     def qp_solver(self):
         """The QP solver in force (``qpsol`` or its default), None for ipopt / fatrop."""
-        if self.solver in ("rti", "sqp"):
+        if self.solver in _QP_TAKERS:
             return self.qpsol or DEFAULT_QPSOL
         return None
 

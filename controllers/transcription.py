@@ -152,6 +152,36 @@ class ShootingLayout:
             w[self._iu[k]] = a0[self.nx:self.nx + self.nu]
         return w
 
+    def shift_index(self) -> np.ndarray:
+        """Gather index of :meth:`shift`: ``shift(w) == w[shift_index()]``.
+
+        Returns
+        -------
+        ndarray
+            ``nw`` integers.
+        """
+        idx = np.arange(self.nw)
+        out = idx.copy()
+        for k in range(self.N):
+            out[self._ia[k]] = idx[self._ia[k + 1]]
+        for k in range(self.N - 1):
+            out[self._iu[k]] = idx[self._iu[k + 1]]
+        return out
+
+    def shift_multipliers_index(self) -> np.ndarray:
+        """Gather index of :meth:`shift_multipliers` (after the solver set the rows).
+
+        Returns
+        -------
+        ndarray
+        """
+        ng = sum(len(b) for b in self.ig_gap) + sum(len(b) for b in self.ig_rate) + self.na
+        out = np.arange(ng)
+        for blocks in (self.ig_gap, self.ig_rate):
+            for k in range(len(blocks) - 1):
+                out[blocks[k]] = blocks[k + 1]
+        return out
+
     def shift(self, w) -> np.ndarray:
         """Shift a solution (or bound multipliers) one stage forward, the last repeated.
 
@@ -164,12 +194,9 @@ class ShootingLayout:
         -------
         ndarray
         """
-        out = w.copy()
-        for k in range(self.N):
-            out[self._ia[k]] = w[self._ia[k + 1]]
-        for k in range(self.N - 1):
-            out[self._iu[k]] = w[self._iu[k + 1]]
-        return out
+        if getattr(self, "_perm_w", None) is None:
+            self._perm_w = self.shift_index()
+        return np.asarray(w)[self._perm_w]
 
     def shift_multipliers(self, lam) -> np.ndarray:
         """Shift the constraint multipliers like the primal solution.
@@ -183,11 +210,15 @@ class ShootingLayout:
         -------
         ndarray
         """
-        out = lam.copy()
-        for blocks in (self.ig_gap, self.ig_rate):
-            for k in range(len(blocks) - 1):
-                out[blocks[k]] = lam[blocks[k + 1]]
-        return out
+        lam = np.asarray(lam)
+        if getattr(self, "_perm_g", None) is None or self._perm_g.size != lam.size:
+            if not self.ig_gap:
+                return lam.copy()
+            self._perm_g = self.shift_multipliers_index()
+            if self._perm_g.size != lam.size:
+                raise ValueError(f"shift_multipliers: {lam.size} multipliers, the layout "
+                                 f"has {self._perm_g.size} constraint rows")
+        return lam[self._perm_g]
 
     def first_move(self, w) -> np.ndarray:
         """The first move of the moving inputs in a solution.

@@ -1,0 +1,268 @@
+"""The real-time iteration as one compiled function: linearise, solve the QP, shift.
+
+:func:`build_rti_step` turns the multiple-shooting NLP of an
+:class:`~samara_ctrl.controllers.mpc_solver.MPCSolver` into ONE CasADi
+function, the whole RTI step of ``"rti-compiled"``:
+
+1. the linearisation at the warm start ``w0``: the cost gradient, the
+   constraint values and their sparse Jacobian (the stage map and its
+   Jacobian, mapped over the N intervals), and the Gauss-Newton Hessian
+   (the cost's Hessian, constant in ``w``);
+2. the QP in the step ``dw`` - exactly the QP of ``sqpmethod``'s first
+   iteration (today's ``"rti"``): ``min 1/2 dw' H dw + grad' dw`` subject to
+   ``lbg - g <= Jg dw <= ubg - g`` and ``lbw - w0 <= dw <= ubw - w0`` -
+   solved by HPIPM (``conic("hpipm")``; Riccati recursion on the stage
+   structure, no condensing) or qrqp.  CasADi 3.7 generates C for both;
+   HPIPM's C code links against the ``libhpipm`` / ``libblasfeo`` shipped
+   in CasADi's package folder (:func:`hpipm_flags`);
+3. the full step ``w = w0 + dw`` with the QP multipliers as the new
+   multipliers (what ``sqpmethod`` does without a line search), the first
+   move, the shifted warm start and a status flag.
+
+Signature (stable; the C export calls the same function)::
+
+    rti_step(a0[na], x_ref[6], u_ref[2], P[na x na], wind[1],
+             w0[nw], lam_x0[nw], lam_g0[ng])
+        -> (u0[nu], w_next[nw], lam_x_next[nw], lam_g_next[ng], status[1],
+            w[nw], lam_x[nw], lam_g[ng])
+
+``a0 = [x (6), v (nu, last applied command of the moving inputs), z (nz,
+integrators)]``; ``P`` column-major; ``w0, lam_x0, lam_g0`` the warm start
+(the previous call's ``*_next``, or a cold start: ``a0`` repeated, zero
+multipliers); ``w, lam_x, lam_g`` the unshifted solution and multipliers.  ``status``: 0 a usable step,
+1 the QP solution violates its constraints by more than :data:`QP_FEAS_TOL`
+(a failed or infeasible QP), 2 non-finite numbers in the step.  In
+generated C a QP solver that does not converge makes the call itself fail
+(non-zero return; from Python a ``RuntimeError``, which :func:`call_step`
+reports as status 3).  The controller falls back to the LQR on any of them.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import casadi as ca
+import numpy as np
+
+from . import codegen
+
+__all__ = ["build_rti_step", "compile_rti_step", "generate_step_source", "hpipm_flags", "STATUS", "QP_FEAS_TOL",
+           "STEP_INPUTS", "STEP_OUTPUTS", "wind_fit_function", "call_step"]
+
+#: Largest violation of the QP's constraints by its solution for a usable step.
+QP_FEAS_TOL = 1e-6
+#: Meaning of the ``status`` output (3: the QP solver failed the call).
+STATUS = {0: "Solve_Succeeded", 1: "QP_infeasible_solution", 2: "non_finite_step",
+          3: "QP_failure"}
+#: Input names of the step function, in order.
+STEP_INPUTS = ("a0", "x_ref", "u_ref", "P", "wind", "w0", "lam_x0", "lam_g0")
+#: Output names of the step function, in order.
+STEP_OUTPUTS = ("u0", "w_next", "lam_x_next", "lam_g_next", "status", "w", "lam_x", "lam_g")
+
+
+def hpipm_flags() -> str:
+    """Compiler flags that let generated HPIPM code build and load.
+
+    The include folder and the shared libraries ``libhpipm`` / ``libblasfeo``
+    of CasADi's own package (``-Wl,--no-as-needed`` keeps them linked
+    whatever their place on the command line, ``-rpath`` finds them at load
+    time).
+
+    Returns
+    -------
+    str
+    """
+    d = os.path.dirname(ca.__file__)
+    return (f"-I{d}/include -Wl,--no-as-needed -L{d} -lhpipm -lblasfeo -Wl,-rpath,{d}")
+
+
+#: HPIPM options that CasADi 3.7's generated C leaves unset (a stack struct, so
+#: garbage - with ``dual_gap_max`` unset HPIPM never meets its tolerances and
+#: fails at its iteration limit), set to HPIPM's own defaults of the "speed" mode
+#: (``d_ocp_qp_ipm_arg_set_default``, which the interpreted plugin calls).
+HPIPM_UNSET_DEFAULTS = {"dual_gap_max": "1e15", "lam0_min": "1e-9", "t0_min": "1e-9",
+                        "t0_init": "2", "update_fact_exit": "1"}
+
+
+def generate_step_source(step: ca.Function) -> str:
+    """C source of the step function, with the HPIPM options CasADi leaves unset set.
+
+    :func:`~samara_ctrl.controllers.codegen.generate_source` followed by the
+    fix of :data:`HPIPM_UNSET_DEFAULTS` (inserted after each generated
+    ``p.hpipm_options.mode = ...;``; a field the generator already sets is
+    left alone).  Use this, not ``step.generate()``, to export the step: the
+    unpatched C does not converge and fails every call.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        From :func:`build_rti_step`.
+
+    Returns
+    -------
+    str
+    """
+    source = codegen.generate_source([step], step.name())
+    missing = [k for k in HPIPM_UNSET_DEFAULTS if f"hpipm_options.{k} =" not in source]
+    if not missing:
+        return source
+
+    def fix(m):
+        return m.group(0) + "".join(f"{m.group(1)}p.hpipm_options.{k} = "
+                                    f"{HPIPM_UNSET_DEFAULTS[k]};\n" for k in missing)
+
+    return re.sub(r"^([ \t]*)p\.hpipm_options\.mode = [^;\n]*;\n", fix, source, flags=re.M)
+
+
+def build_rti_step(nlp, hess, bounds, layout, qpsol: str, qp_options: dict) -> ca.Function:
+    """The RTI step of a transcribed problem as one (code-generatable) CasADi function.
+
+    Parameters
+    ----------
+    nlp : dict
+        ``{"x": w, "p": p, "f": J, "g": g}`` in MX (the solver's NLP, gap
+        sign +1).
+    hess : casadi.Function
+        ``(w, p) -> H``: the Gauss-Newton Hessian (the cost's).
+    bounds : (ndarray, ndarray, ndarray, ndarray)
+        ``(lbw, ubw, lbg, ubg)``.
+    layout : ShootingLayout
+        The variable layout (first move, shifts).
+    qpsol : {"hpipm", "qrqp"}
+        The QP solver.
+    qp_options : dict
+        Its options (for HPIPM the OCP structure ``N, nx, nu, ng``).
+
+    Returns
+    -------
+    casadi.Function
+        ``rti_step`` with the signature of the module doc.
+    """
+    w, p, J, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+    lbw, ubw, lbg, ubg = (ca.DM(np.asarray(b, dtype=float)) for b in bounds)
+    nw, ng, na, nx = layout.nw, g.numel(), layout.na, layout.nx
+    lin = ca.Function("rti_lin", [w, p], [ca.gradient(J, w), g, ca.jacobian(g, w)])
+    Hsp = hess.sparsity_out(0)
+    Asp = lin.sparsity_out(2)
+    qp = ca.conic("rti_qp", qpsol, {"h": Hsp, "a": Asp}, dict(qp_options))
+
+    a0 = ca.MX.sym("a0", na)
+    x_ref = ca.MX.sym("x_ref", nx)
+    u_ref = ca.MX.sym("u_ref", 2)
+    P = ca.MX.sym("P", na, na)
+    wind = ca.MX.sym("wind")
+    w0 = ca.MX.sym("w0", nw)
+    lam_x0 = ca.MX.sym("lam_x0", nw)
+    lam_g0 = ca.MX.sym("lam_g0", ng)
+    pv = ca.vertcat(a0, x_ref, u_ref, ca.vec(P), wind)
+    grad, g0, Jg = lin(w0, pv)
+    H = hess(w0, pv)
+    lba, uba, lbx, ubx = lbg - g0, ubg - g0, lbw - w0, ubw - w0
+    sol = qp(h=H, g=grad, a=Jg, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
+             x0=ca.DM.zeros(nw), lam_x0=lam_x0, lam_a0=lam_g0)
+    dw, lam_x, lam_g = sol["x"], sol["lam_x"], sol["lam_a"]
+    wn = w0 + dw
+    Adw = ca.mtimes(Jg, dw)
+    viol = ca.mmax(ca.vertcat(lba - Adw, Adw - uba, lbx - dw, dw - ubx))
+    total = ca.sum1(wn) + ca.sum1(lam_x) + ca.sum1(lam_g) + viol
+    finite = ca.fabs(total) < 1e300                  # false for NaN and inf
+    status = ca.if_else(finite, ca.if_else(viol > QP_FEAS_TOL, 1, 0), 2)
+    perm_w, perm_g = layout.shift_index(), layout.shift_multipliers_index()
+    outs = [wn[layout._iu[0].tolist()], wn[perm_w.tolist()], lam_x[perm_w.tolist()],
+            lam_g[perm_g.tolist()], status, wn, lam_x, lam_g]
+    return ca.Function("rti_step", [a0, x_ref, u_ref, P, wind, w0, lam_x0, lam_g0], outs,
+                       list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+
+def compile_rti_step(step: ca.Function, qpsol: str, cflags: str = "-O1") -> ca.Function:
+    """``step`` generated as C, compiled once and loaded from the verified cache.
+
+    :mod:`samara_ctrl.controllers.codegen` keys, verifies and loads it; for
+    HPIPM the flags of :func:`hpipm_flags` are added.  Without a compiler or
+    a private cache folder the interpreted function comes back (one
+    warning; same numbers, slower).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        From :func:`build_rti_step`.
+    qpsol : {"hpipm", "qrqp"}
+        Its QP solver.
+    cflags : str, optional
+        Compiler flags (default ``"-O1"``).
+
+    Returns
+    -------
+    casadi.Function
+    """
+    flags = cflags + (" " + hpipm_flags() if qpsol == "hpipm" else "")
+    source = generate_step_source(step)
+    return codegen.compile_source(step.name(), source, step, flags, what="MPC RTI step")
+
+
+def wind_fit_function(F_dw: ca.Function, W) -> ca.Function:
+    """The controller's wind estimate as one function: two Gauss-Newton steps.
+
+    ``wind_fit(x_prev[6], u_prev[2], w_hat, x[6]) -> (w_new, ok)``: each step
+    ``w += g' W (x - F(x_prev, u_prev, w)) / (g' W g)`` with ``g = dF/dw``;
+    ``ok`` is 0 when a step met non-finite numbers or ``g' W g <= 0`` (the
+    caller keeps its estimate), as in
+    :meth:`~samara_ctrl.controllers.mpc_solver.MPCSolver.fit_wind`.
+
+    Parameters
+    ----------
+    F_dw : casadi.Function
+        ``(x, u, w) -> (x+, dx+/dw)`` (:func:`~samara_ctrl.controllers.prediction.wind_sensitivity`).
+    W : array_like
+        The state weights (6).
+
+    Returns
+    -------
+    casadi.Function
+    """
+    xp, up, wh, x = ca.SX.sym("x_prev", 6), ca.SX.sym("u_prev", 2), ca.SX.sym("w_hat"), \
+        ca.SX.sym("x", 6)
+    W = ca.DM(np.asarray(W, dtype=float))
+    w, ok = wh, ca.SX(1)
+    for _ in range(2):
+        xn, g = F_dw(xp, up, w)
+        den = ca.dot(g, W * g)
+        ok = ok * (ca.fabs(ca.sum1(xn) + den) < 1e300) * (den > 0)
+        w = w + ca.dot(g, W * (x - xn)) / den
+    return ca.Function("mpc_wind_fit", [xp, up, wh, x], [w, ok],
+                       ["x_prev", "u_prev", "w_hat", "x"], ["w_new", "ok"])
+
+
+def call_step(step: ca.Function, pv, na: int, nx: int, w0, lam_x0, lam_g0) -> tuple:
+    """Call the step function with the solver's parameter vector.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        The step (compiled or not).
+    pv : ndarray
+        ``[a0, x_ref, u_ref, vec(P), wind]``
+        (:meth:`~samara_ctrl.controllers.transcription.ShootingLayout.parameters`).
+    na, nx : int
+        Lifted-state and state sizes.
+    w0, lam_x0, lam_g0 : ndarray
+        The warm start.
+
+    Returns
+    -------
+    tuple
+        ``(w, lam_x, lam_g, flag, status)``: the unshifted solution (NaN
+        when the call failed), the status flag (3 for a failed call) and its
+        name (:data:`STATUS`).
+    """
+    i = na + nx + 2
+    try:
+        out = step(pv[:na], pv[na:na + nx], pv[na + nx:i],
+                   pv[i:i + na * na].reshape(na, na, order="F"), pv[-1], w0, lam_x0, lam_g0)
+    except RuntimeError:                 # the QP solver's failure ends the generated call
+        nan = np.full(np.size(w0), np.nan)
+        return nan, nan, np.full(np.size(lam_g0), np.nan), 3, STATUS[3]
+    flag = int(out[4])
+    return (np.asarray(out[5]).ravel(), np.asarray(out[6]).ravel(), np.asarray(out[7]).ravel(),
+            flag, STATUS.get(flag, f"status {flag}"))
