@@ -95,6 +95,9 @@ class ExportResult:
         generated code allocates no heap memory.
     step_time_us : dict
         ``{step: (median, p99)}`` of one C call on the sample inputs (us).
+    failed_calls : dict
+        ``{step: n}``: harness calls that returned non-zero (a QP solver's
+        failure, say); 0 for a healthy step.
     """
 
     out: Path
@@ -106,6 +109,7 @@ class ExportResult:
     stack_bytes: dict = field(default_factory=dict)
     work_bytes: dict = field(default_factory=dict)
     step_time_us: dict = field(default_factory=dict)
+    failed_calls: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         """Lines for a terminal: code size, stack/heap and step time per step.
@@ -128,6 +132,8 @@ class ExportResult:
             if s in self.step_time_us:
                 med, p99 = self.step_time_us[s]
                 part.append(f"C step median {med:.2f} us, p99 {p99:.2f} us")
+            if self.failed_calls.get(s):
+                part.append(f"{self.failed_calls[s]} harness calls FAILED")
             lines.append(", ".join(part))
         return "\n".join(lines)
 
@@ -362,9 +368,10 @@ def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
         outcsv = paths[f"{name}_outputs.csv"]
         r = _run([str(exe), name, f"{name}_inputs.csv", outcsv.name, str(int(repeats))], out,
                  f"running the harness on {name}")
-        m = re.search(r"median ([0-9.eE+-]+) us, p99 ([0-9.eE+-]+) us", r.stdout)
+        m = re.search(r"median ([0-9.eE+-]+) us, p99 ([0-9.eE+-]+) us, (\d+) failed", r.stdout)
         if m:
             res.step_time_us[name] = (float(m.group(1)), float(m.group(2)))
+            res.failed_calls[name] = int(m.group(3))
         built.append(outcsv)
     res.compiled = True
     res.files += built

@@ -85,22 +85,67 @@ def _python_outputs(ctrl, rows):
 def _run_harness(folder, step, rows, tmp_path):
     inp, outp = tmp_path / f"{step}_rec_in.csv", tmp_path / f"{step}_rec_out.csv"
     np.savetxt(inp, rows, delimiter=",", fmt="%.17g", header="recorded", comments="# ")
-    r = subprocess.run([str(folder / "harness"), step, str(inp), str(outp), "3"],
+    r = subprocess.run([str(folder / "harness"), step, str(inp), str(outp), "1"],
                        capture_output=True, text=True, check=True)
     assert "median" in r.stdout
     return np.loadtxt(outp, delimiter=",", ndmin=2), r.stdout
 
 
-def _assert_close(c, py, what):
+def _assert_close(c, py, what, floor=1e-6):
+    """|c - py| <= 1e-9 |py|, with |py| floored (1e-6: 1e-15 absolute near zero)."""
+    scale = np.maximum(np.abs(py), floor)
     err = np.abs(c - py)
-    bound = RTOL * np.maximum(np.abs(py), 1e-6)    # relative (1e-15 absolute near zero)
-    worst = np.max(err / np.maximum(np.abs(py), 1e-6))
+    bound = RTOL * scale
+    worst = np.max(err / scale)
     assert np.all(err <= bound), f"{what}: worst relative error {worst:.3g}"
+
+
+def _has_ekf():
+    try:
+        from samara_ctrl.estimation.ekf import EKF  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """One compiled export per loop (the mimo one with the EKF when there is one)."""
+    made = {}
+
+    def get(loop):
+        if loop not in made:
+            out = tmp_path_factory.mktemp(f"export_{loop}")
+            est = "ekf" if loop == "mimo" and _has_ekf() else None
+            made[loop] = export_controller("norberg", "lqr", loop=loop, estimator=est,
+                                           out=out / "c", repeats=2)
+        return made[loop]
+    return get
+
+
+def _evaluate(fn, rows):
+    """``fn`` (CasADi, in Python) on each row of concatenated inputs; outputs concatenated."""
+    sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
+    out = []
+    for r in rows:
+        args, k = [], 0
+        for i, n in enumerate(sizes):
+            args.append(np.asarray(r[k:k + n]).reshape(fn.size_in(i), order="F"))
+            k += n
+        res = fn(*args)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        out.append(np.concatenate([np.asarray(ca_dense(v)).ravel(order="F") for v in res]))
+    return np.array(out)
+
+
+def ca_dense(v):
+    import casadi as ca
+    return ca.densify(ca.DM(v)).full()
 
 
 @needs_cc
 @pytest.mark.parametrize("loop", ["heave", "mimo"])
-def test_exported_lqr_matches_python_on_recorded_inputs(cplant, loop, tmp_path):
+def test_exported_lqr_matches_python_on_recorded_inputs(cplant, loop, exported, tmp_path):
     """The compiled C step gives the Python controller's u and z_next to 1e-9 relative
     on >= 1,000 recorded and perturbed inputs, including saturated commands and the
     anti-windup branch (both are counted: the test fails if they are not exercised)."""
@@ -108,9 +153,9 @@ def test_exported_lqr_matches_python_on_recorded_inputs(cplant, loop, tmp_path):
     rows = _recorded_inputs(cplant, ctrl)
     assert len(rows) >= 1000
     py = _python_outputs(ctrl, rows)
-    res = export_controller("norberg", "lqr", loop=loop, out=tmp_path / "c", repeats=2)
+    res = exported(loop)
     assert res.compiled and "samara_lqr_step" in res.step_time_us
-    c, stdout = _run_harness(tmp_path / "c", "samara_lqr_step", rows, tmp_path)
+    c, stdout = _run_harness(res.out, "samara_lqr_step", rows, tmp_path)
     nz = len(ctrl.outputs)
     assert c.shape == (len(rows), 2 + nz + 1)
     assert np.all(c[:, -1] == 0), "every recorded reference is reachable"
@@ -123,6 +168,24 @@ def test_exported_lqr_matches_python_on_recorded_inputs(cplant, loop, tmp_path):
     at_limit = np.any((py[:, :2] <= lo) | (py[:, :2] >= hi), axis=1)
     assert held.sum() >= 50 and (~held).sum() >= 50
     assert at_limit.sum() >= 50
+
+
+@needs_cc
+@pytest.mark.skipif(not _has_ekf(), reason="no samara_ctrl.estimation.ekf")
+def test_exported_ekf_matches_python_on_recorded_inputs(cplant, exported, tmp_path):
+    """The C EKF step gives the Python ``EKF.function``'s outputs (estimate, covariance,
+    innovation, S) to 1e-9 relative on >= 1,000 inputs recorded along a heave step."""
+    from samara_ctrl.controllers.export_steps import record_ekf_inputs
+    from samara_ctrl.estimation.ekf import EKF
+    est = EKF(cplant, None, 0.02)
+    rows = record_ekf_inputs(est, t_end=20.0)
+    assert len(rows) >= 1000
+    py = _evaluate(est.function, rows)
+    res = exported("mimo")
+    assert "samara_ekf_step" in res.step_time_us
+    c, _ = _run_harness(res.out, "samara_ekf_step", rows, tmp_path)
+    assert c.shape == py.shape
+    _assert_close(c, py, "EKF outputs", floor=1e-9 * np.max(np.abs(py), axis=0))
 
 
 def test_lqr_function_flags_an_unreachable_reference(cplant):
