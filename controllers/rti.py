@@ -47,7 +47,8 @@ import numpy as np
 
 from . import codegen
 
-__all__ = ["build_rti_step", "compile_rti_step", "generate_step_source", "hpipm_flags", "STATUS", "QP_FEAS_TOL",
+__all__ = ["build_rti_step", "compile_rti_step", "generate_step_source", "fix_hpipm_source",
+           "hpipm_flags", "STATUS", "QP_FEAS_TOL",
            "STEP_INPUTS", "STEP_OUTPUTS", "wind_fit_function", "call_step"]
 
 #: Largest violation of the QP's constraints by its solution for a usable step.
@@ -85,25 +86,24 @@ HPIPM_UNSET_DEFAULTS = {"dual_gap_max": "1e15", "lam0_min": "1e-9", "t0_min": "1
                         "t0_init": "2", "update_fact_exit": "1"}
 
 
-def generate_step_source(step: ca.Function) -> str:
-    """C source of the step function, with the HPIPM options CasADi leaves unset set.
+def fix_hpipm_source(source: str) -> str:
+    """Generated C with the HPIPM options CasADi 3.7 leaves unset set (:data:`HPIPM_UNSET_DEFAULTS`).
 
-    :func:`~samara_ctrl.controllers.codegen.generate_source` followed by the
-    fix of :data:`HPIPM_UNSET_DEFAULTS` (inserted after each generated
-    ``p.hpipm_options.mode = ...;``; a field the generator already sets is
-    left alone).  Use this, not ``step.generate()``, to export the step: the
-    unpatched C does not converge and fails every call.
+    Inserted after each generated ``p.hpipm_options.mode = ...;``; a field
+    the generator already sets is left alone; a source without HPIPM comes
+    back unchanged.  Any C generated from a function that contains the
+    HPIPM step (also one wrapping it) needs it: unpatched, HPIPM does not
+    converge and the call fails.
 
     Parameters
     ----------
-    step : casadi.Function
-        From :func:`build_rti_step`.
+    source : str
+        C source from CasADi's code generator.
 
     Returns
     -------
     str
     """
-    source = codegen.generate_source([step], step.name())
     missing = [k for k in HPIPM_UNSET_DEFAULTS if f"hpipm_options.{k} =" not in source]
     if not missing:
         return source
@@ -113,6 +113,24 @@ def generate_step_source(step: ca.Function) -> str:
                                     f"{HPIPM_UNSET_DEFAULTS[k]};\n" for k in missing)
 
     return re.sub(r"^([ \t]*)p\.hpipm_options\.mode = [^;\n]*;\n", fix, source, flags=re.M)
+
+
+def generate_step_source(step: ca.Function) -> str:
+    """C source of the step function (:func:`fix_hpipm_source` applied).
+
+    Use this (or :func:`fix_hpipm_source` on your own generated source),
+    not ``step.generate()``, to export the step.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        From :func:`build_rti_step` (or any function calling it).
+
+    Returns
+    -------
+    str
+    """
+    return fix_hpipm_source(codegen.generate_source([step], step.name()))
 
 
 def build_rti_step(nlp, hess, bounds, layout, qpsol: str, qp_options: dict) -> ca.Function:
