@@ -30,12 +30,15 @@ PACKAGES = [
     "samara_ctrl.output_files",
     "samara_ctrl.errors",
     "samara_ctrl.population",
+    "samara_ctrl.estimation",
     *(f"samara_ctrl.population.{m}" for m in (
         "members", "registry", "chunk", "studies", "run", "result", "plots", "outputs",
         "engines", "basin", "basin_output", "transient", "closed_loop_study")),
     "samara_ctrl.cli_population",
     "samara_ctrl.cli_basin",
     "samara_ctrl.cli_args",
+    "samara_ctrl.controllers.export",
+    "samara_ctrl.cli_export",
 ]
 
 

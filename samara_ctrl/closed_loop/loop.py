@@ -70,6 +70,13 @@ class ClosedLoopResult:
         (:data:`samara_ctrl.controllers.loops.CHANNELS`); ``()`` for one
         that tracks none (open loop); None when the controller does not
         say.  Plots draw a reference only for a tracked output.
+    estimates : EstimateHistory or None
+        With output feedback (``sensors`` or ``estimator``): the filter's
+        estimates, their sd and the truth at the samples
+        (:class:`samara_ctrl.estimation.feedback.EstimateHistory`); None
+        with state feedback.
+    estimation_rms : dict or None
+        RMS estimation error per state (SI units), or None.
     """
 
     response: ct.TimeResponseData
@@ -83,6 +90,8 @@ class ClosedLoopResult:
     notes: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
     tracked: tuple | None = None
+    estimates: object = None
+    estimation_rms: dict | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -116,7 +125,8 @@ def tracked_outputs(controller):
 
 def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, x0=None,
                          trim=None, gust=None, reference=None, substeps: int = 4,
-                         rtol: float = 1e-8, atol: float = 1e-10) -> ClosedLoopResult:
+                         rtol: float = 1e-8, atol: float = 1e-10, sensors=None,
+                         estimator=None, sensor_seed: int = 0) -> ClosedLoopResult:
     """Run a discrete controller against the continuous controlled plant (ZOH).
 
     Parameters
@@ -144,10 +154,28 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         Output points per sample interval.
     rtol, atol : float
         CVODES tolerances.
+    sensors : str or SensorSet, optional
+        Output feedback: the controller sees the EKF's estimate from these
+        sensors (a name of :data:`samara_ctrl.estimation.SENSOR_SETS`)
+        instead of the state (see :mod:`samara_ctrl.estimation.feedback`).
+        Default None: state feedback, as before.
+    estimator : EKF, optional
+        The filter (default an :class:`~samara_ctrl.estimation.EKF` on
+        ``sensors``); giving it alone turns output feedback on.
+    sensor_seed : int, optional
+        Seed of the sensor noise.
 
     Returns
     -------
     ClosedLoopResult
+
+    Raises
+    ------
+    InputError
+        Bad ``x0``, or (output feedback) a sensor set that leaves a
+        controlled state unobservable or does not fit ``dt``.
+    SolverError
+        A controller returning bad commands, or a diverging loop.
     """
     from samara_ctrl.plant import trim as do_trim
 
@@ -161,7 +189,15 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
     gust = gust or no_gust()
     reference = reference or (lambda t: (tr.theta, tr.v0))
     n = int(round(t_end / dt))
-    F = zoh_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
+    fb = None
+    if sensors is not None or estimator is not None:
+        from samara_ctrl.estimation.feedback import OutputFeedback
+        fb = OutputFeedback(cplant, sensors, estimator, float(dt), tr, seed=sensor_seed)
+        F = fb.integrator(int(substeps), rtol, atol)          # integrates the altitude too
+        xz = np.append(x, 0.0)
+    else:
+        F = zoh_integrator(cplant.f, float(dt), int(substeps), rtol, atol)
+        xz = x
     p = cplant.p
     if hasattr(controller, "reset"):
         controller.reset()
@@ -172,20 +208,24 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         t = k * dt
         ref = np.asarray(reference(t), dtype=float)
         t0 = time.perf_counter()
-        u = np.asarray(controller(t, x.copy(), ref), dtype=float).ravel()
+        xc = x.copy() if fb is None else fb.estimate(t, xz, float(gust(t)))
+        u = np.asarray(controller(t, xc, ref), dtype=float).ravel()
         times.append(time.perf_counter() - t0)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
             raise SolverError(f"controller {getattr(controller, 'name', controller)!r} returned "
                                f"{u!r} at t={t:.3f} s; expected 2 finite commands (psi_cmd, cd0_cmd)")
         w0, w1 = float(gust(t)), float(gust(t + dt))
-        X = np.asarray(F(x0=x, p=np.concatenate([u, [w0, w1], p]))["xf"])
+        if fb is not None:
+            fb.command(u)
+        X = np.asarray(F(x0=xz, p=np.concatenate([u, [w0, w1], p]))["xf"])
         if not np.all(np.isfinite(X)):
             raise SolverError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
         sub = t + dt * (np.arange(substeps) + 1) / substeps
         t_fine.extend(sub)
-        x_fine.extend(X.T)
+        x_fine.extend(X[:6].T)
         u_fine.extend([u] * substeps)
-        x = X[:, -1].copy()
+        xz = X[:, -1].copy()
+        x = xz[:6].copy()
         ts.append(t)
         us.append(u)
         rs.append(ref)
@@ -209,8 +249,10 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         state_labels=list(cplant.states), input_labels=list(cplant.inputs),
         sysname=f"{cplant.params.name} + {getattr(controller, 'name', 'controller')}",
         title=f"{cplant.params.name}: sampled-data closed loop at {1 / dt:g} Hz")
+    est = None if fb is None else fb.history()
     return ClosedLoopResult(resp, np.asarray(ts), np.asarray(us).T, np.asarray(rs).T,
                             np.asarray(times), int(getattr(controller, "fallbacks", 0)), wall,
                             getattr(controller, "name", type(controller).__name__),
                             stats=dict(controller.stats()) if hasattr(controller, "stats") else {},
-                            tracked=tracked_outputs(controller))
+                            tracked=tracked_outputs(controller), estimates=est,
+                            estimation_rms=None if est is None else est.rms())

@@ -235,7 +235,8 @@ def _peak_dev(res, trim):
 
 def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | None = None,
                  t_end: float = 4.0, dt: float = 0.02, solver=None, gust=None,
-                 n_nodes: int | None = None, mpc_options: dict | None = None) -> dict:
+                 n_nodes: int | None = None, mpc_options: dict | None = None,
+                 sensors=None) -> dict:
     """Run one scenario and evaluate its criteria.
 
     Parameters
@@ -265,6 +266,12 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     mpc_options : dict, optional
         More MPC options (see :func:`make_controller`); only with
         ``controller="mpc"``.
+    sensors : str or SensorSet, optional
+        Output feedback: the controller flies on an EKF's estimate from
+        these sensors (e.g. ``"imu-baro"``, see
+        :data:`samara_ctrl.estimation.SENSOR_SETS`); the metrics then hold
+        ``sensors`` and ``estimation_rms`` (per state, SI units).  Default
+        None: state feedback.
 
     Raises
     ------
@@ -302,7 +309,8 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
                            mpc_options=mpc_options)
     if hasattr(ctrl, "target"):          # solve the reference trims before the clock runs
         ctrl.target(target)
-    res = simulate_closed_loop(cplant, ctrl, t_end, dt=dt, trim=tr, gust=gust, reference=ref)
+    res = simulate_closed_loop(cplant, ctrl, t_end, dt=dt, trim=tr, gust=gust, reference=ref,
+                               **({} if sensors is None else {"sensors": sensors}))
     t, x = res.response.time, res.response.states
     st = res.solve_times * 1e3
     metrics = {
@@ -320,6 +328,8 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
                           "max": float(np.max(st))},
         "real_time_factor": res.real_time_factor,
     }
+    if res.estimation_rms is not None:
+        metrics.update(sensors=res.estimates.sensors, estimation_rms=res.estimation_rms)
     late = t >= T_CHECK
     if scenario == "gust":
         ol = simulate_closed_loop(cplant, OpenLoop(cplant, tr), t_end, dt=dt, trim=tr, gust=gust,
