@@ -188,6 +188,46 @@ def test_exported_ekf_matches_python_on_recorded_inputs(cplant, exported, tmp_pa
     _assert_close(c, py, "EKF outputs", floor=1e-9 * np.max(np.abs(py), axis=0))
 
 
+def _has_mpc_step():
+    from samara_ctrl.controllers import mpc_solver
+    return hasattr(mpc_solver.MPCSolver, "step_function")
+
+
+@needs_cc
+@pytest.mark.skipif(not _has_mpc_step(), reason="the MPC has no compiled RTI step yet")
+@pytest.mark.parametrize("qpsol", ["hpipm", "qrqp"])
+def test_exported_mpc_matches_python_step_on_recorded_inputs(cplant, qpsol, tmp_path):
+    """The C RTI step (HPIPM or qrqp) gives ``MPCSolver.step_function()``'s outputs, evaluated
+    by CasADi in Python, on >= 1,000 step inputs recorded in a heave-step closed loop
+    (and perturbed states); no call fails."""
+    from samara_ctrl.controllers.export_steps import record_mpc_inputs
+    from samara_ctrl.controllers.mpc import MPCController
+    ctrl = MPCController(cplant, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
+                         codegen=False)
+    base = record_mpc_inputs(ctrl, t_end=2.0)
+    rng = np.random.default_rng(3)
+    rows = [base]
+    while sum(len(r) for r in rows) < 1000:
+        p = base.copy()
+        p[:, :6] += 0.2 * np.array([0.01, 0.05, 1.0, 0.005, 0.005, 0.01]) \
+            * rng.standard_normal((len(p), 6))
+        rows.append(p)
+    rows = np.vstack(rows)
+    fn = ctrl.ocp_solver.step_function()
+    py = _evaluate(fn, rows)
+    res = export_controller("norberg", "mpc", loop="mimo", out=tmp_path / "m", repeats=1,
+                            qpsol=qpsol)
+    assert res.failed_calls["samara_mpc_step"] == 0
+    c, _ = _run_harness(tmp_path / "m", "samara_mpc_step", rows, tmp_path)
+    assert c.shape == py.shape
+    nu = fn.nnz_out(0)
+    _assert_close(c[:, :nu], py[:, :nu], "u0")
+    k = sum(fn.nnz_out(i) for i in range(4))
+    assert np.array_equal(c[:, k], py[:, k]), "status"
+    scale = np.max(np.abs(py), axis=0)
+    _assert_close(c, py, "all outputs", floor=np.maximum(1e-6 * scale, 1e-12))
+
+
 def test_lqr_function_flags_an_unreachable_reference(cplant):
     """status 1 where the Python controller raises UnreachableReference."""
     from samara_ctrl.controllers.reachability import UnreachableReference
