@@ -217,7 +217,7 @@ def cmd_closed_loop(args):
                          [args.specimen], force=args.force)
     say = _say(args)
     out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,
-                       t_end=args.t_end, solver=args.solver)
+                       t_end=args.t_end, solver=args.solver, sensors=args.sensors)
     m, res = out["metrics"], out["result"]
     verdict = "criteria HOLD" if m["criteria_hold"] else "criteria FAIL"
     print(f"{m['specimen']} {m['scenario']} with {m['controller']} (loop {m['loop']}): {verdict}",
@@ -231,6 +231,10 @@ def cmd_closed_loop(args):
         print(f"  settling time {'never' if st is None else f'{st:.3f} s'}, overshoot "
               f"{m['overshoot']:.1f} %, steady error {m['steady_error']:.4g} {m['steady_error_unit']}",
               file=say)
+    if m.get("estimation_rms") is not None:
+        e = m["estimation_rms"]
+        print(f"  output feedback ({m['sensors']}): estimation RMS error "
+              + ", ".join(f"{k} {v:.3g}" for k, v in e.items()), file=say)
     s = m["solve_time_ms"]
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
           f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms",
@@ -403,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "mimo for gust)")
     sp.add_argument("--solver", default=None, help="MPC solver (see samara_ctrl.controllers.mpc)")
     sp.add_argument("--t-end", type=_positive, default=4.0, metavar="S", help="duration (s)")
+    sp.add_argument("--sensors", default=None, metavar="SET",
+                    help="output feedback: the controller runs on an EKF estimate from this "
+                         "sensor set (imu-baro, imu-range, imu-baro-accel, full-state, "
+                         "gyro-only); default: the true state")
     sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
                     help="write the metrics as JSON to OUT ('-' or no value: stdout, and the "
                          "summary to stderr)")

@@ -426,3 +426,23 @@ def test_json_everywhere(capsys, tmp_path, argv):
     path = tmp_path / "copy.json"
     rc, out, err = run(capsys, *argv, "--json", str(path), "--force")
     assert rc == 0 and json.loads(path.read_text())["specimen"] == "norberg"
+
+
+def test_closed_loop_with_sensors_reports_estimation_error(capsys):
+    from samara_ctrl.cli import main
+    rc = main(["closed-loop", "norberg", "--scenario", "heave-step", "--sensors", "imu-baro",
+               "--json", "-"])
+    cap = capsys.readouterr()
+    assert rc == 0
+    d = json.loads(cap.out)
+    assert d["sensors"] == "imu-baro" and d["criteria_hold"]
+    assert set(d["estimation_rms"]) >= {"theta", "theta_dot", "phi_dot", "v0"}
+    assert "output feedback (imu-baro): estimation RMS error" in cap.err
+
+
+def test_closed_loop_refuses_sensors_that_hide_a_controlled_state(capsys):
+    from samara_ctrl.cli import main
+    rc = main(["closed-loop", "norberg", "--scenario", "heave-step", "--sensors", "gyro-only"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and len(err.splitlines()) == 1
+    assert "'gyro-only'" in err and "v0 unobservable" in err
