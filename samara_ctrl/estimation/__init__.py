@@ -15,8 +15,9 @@ from .consistency import NeesNisResult, nees_nis
 from .feedback import EstimateHistory, OutputFeedback
 from .observability import (CONTROLLED_STATES, ObservabilityReport, observability,
                             require_observable)
-from .sensors import (DEFAULT_SENSORS, MEASURABLES, SENSOR_SETS, TRUTH, Sensor, SensorBank,
-                      SensorSet, body_rates, measure, measurement_function, sensor_set)
+from .sampling import SensorBank, measure
+from .sensors import (DEFAULT_SENSORS, MEASURABLES, SENSOR_SETS, TRUTH, Sensor, SensorSet,
+                      body_rates, measurement_function, sensor_set)
 
 __all__ = ["EKF", "DEFAULT_Q", "DEFAULT_P0", "OutputFeedback", "EstimateHistory", "NeesNisResult",
            "nees_nis", "observability", "require_observable", "ObservabilityReport",

@@ -31,7 +31,8 @@ import numpy as np
 from samara_ctrl._checks import real
 
 from .ekf import EKF
-from .sensors import SensorBank, SensorSet, measure
+from .sampling import SensorBank, measure
+from .sensors import SensorSet
 
 __all__ = ["NeesNisResult", "nees_nis"]
 

@@ -33,7 +33,8 @@ import numpy as np
 from samara_ctrl.errors import InputError
 
 from .ekf import EKF
-from .sensors import SensorBank, measure, sensor_set
+from .sampling import SensorBank, measure
+from .sensors import sensor_set
 
 __all__ = ["OutputFeedback", "EstimateHistory"]
 
