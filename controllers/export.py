@@ -314,6 +314,10 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
             cols = [e for _, els in st["inputs"] for e, _ in els]
             rows = "\n".join(",".join(repr(float(v)) for v in row) for row in st["samples"])
             texts[f"{st['name']}_inputs.csv"] = ",".join(cols) + "\n" + rows + "\n"
+    for name in built:                 # an earlier build of other sources: never left stale
+        if name in manifest.files and manifest.owns(name):
+            paths[name].unlink()
+        manifest.files.pop(name, None)
     written = []
     for name, text in texts.items():
         atomic_write_text(paths[name], text)
@@ -357,6 +361,8 @@ def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
             built.append(paths[f"{export_c.GENERATED}.su"])
             res.stack_bytes = _stack_usage(
                 text, (out / f"{export_c.GENERATED}.c").read_text(), steps)
+        manifest.record(built)
+        res.files += built
     finally:
         for p in (tmp_obj, tmp_exe, su):
             p.unlink(missing_ok=True)
@@ -366,13 +372,12 @@ def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
             continue
         name = st["name"]
         outcsv = paths[f"{name}_outputs.csv"]
-        r = _run([str(exe), name, f"{name}_inputs.csv", outcsv.name, str(int(repeats))], out,
-                 f"running the harness on {name}")
+        r = _run([str(exe.resolve()), name, f"{name}_inputs.csv", outcsv.name,
+                  str(int(repeats))], out, f"running the harness on {name}")
         m = re.search(r"median ([0-9.eE+-]+) us, p99 ([0-9.eE+-]+) us, (\d+) failed", r.stdout)
         if m:
             res.step_time_us[name] = (float(m.group(1)), float(m.group(2)))
             res.failed_calls[name] = int(m.group(3))
-        built.append(outcsv)
+        manifest.record([outcsv])
+        res.files.append(outcsv)
     res.compiled = True
-    res.files += built
-    manifest.record(built)

@@ -108,7 +108,7 @@ _HARNESS_HEAD = r"""/* Test harness of the exported samara-ctrl steps (generated
  * Every call is timed with clock_gettime(CLOCK_MONOTONIC); after REPEATS
  * (default 1) passes over the file the median and p99 are printed as
  *   STEP: N calls, median X us, p99 Y us, F failed
- * (F: calls that returned non-zero; their output row is left as it was).
+ * (F: calls that returned non-zero; their output row is written as nan).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -163,6 +163,7 @@ int main(int argc, char** argv) {
   fclose(fin);
   double* out = malloc((rows ? rows : 1) * n_out_el * sizeof(double));
   double* times = malloc((rows ? rows : 1) * repeats * sizeof(double));
+  int* flags = calloc(rows ? rows : 1, sizeof(int));
   const casadi_real* arg[SAMARA_SZ_ARG];
   casadi_real* res[SAMARA_SZ_RES];
   e->incref();
@@ -180,6 +181,7 @@ int main(int argc, char** argv) {
       int flag = e->f(arg, res, IW, W, mem);
       clock_gettime(CLOCK_MONOTONIC, &t1);
       if (flag) failed++;
+      flags[i] = flag;
       times[nt++] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
     }
   }
@@ -187,14 +189,17 @@ int main(int argc, char** argv) {
   FILE* fout = fopen(argv[3], "w");
   if (!fout) { perror(argv[3]); return 1; }
   for (size_t i = 0; i < rows; ++i) {
-    for (int j = 0; j < n_out_el; ++j) fprintf(fout, j ? ",%.17g" : "%.17g", out[i * n_out_el + j]);
+    for (int j = 0; j < n_out_el; ++j) {
+      if (flags[i]) fprintf(fout, j ? ",nan" : "nan");
+      else fprintf(fout, j ? ",%.17g" : "%.17g", out[i * n_out_el + j]);
+    }
     fputc('\n', fout);
   }
   fclose(fout);
   qsort(times, nt, sizeof(double), cmp_double);
   double med = nt ? times[nt / 2] : 0.0, p99 = nt ? times[(size_t)(0.99 * (nt - 1))] : 0.0;
   printf("%s: %zu calls, median %.3f us, p99 %.3f us, %d failed\n", e->name, nt, med, p99, failed);
-  free(data); free(out); free(times);
+  free(data); free(out); free(times); free(flags);
   return 0;
 }
 """
@@ -254,7 +259,7 @@ def readme(steps, meta: dict, files) -> str:
              "  *_inputs.csv  sample inputs of each step (one row per call)", ""]
     extra = [f for f in files if f.endswith((".o", "harness")) or f.endswith("_outputs.csv")]
     if extra:
-        lines += ["Built at export time: " + ", ".join(extra), ""]
+        lines += ["Built at export time (when a C compiler is found): " + ", ".join(extra), ""]
     lines += ["Steps:"]
     for st in steps:
         lines.append(f"  {st['name']}: {st['title']}")

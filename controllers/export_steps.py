@@ -198,12 +198,16 @@ def ekf_step(cplant, dt: float, *, t_end: float = 2.0) -> dict:
 
 
 def record_ekf_inputs(est, t_end: float = 2.0, seed: int = 0) -> np.ndarray:
-    """The EKF's step inputs along a heave step of the LQR (mimo), measured by its sensors.
+    """The EKF's step inputs in an output-feedback heave step of the LQR (mimo).
+
+    The closed loop of :func:`samara_ctrl.closed_loop.simulate_closed_loop`
+    with ``estimator=est``: the sensors measure the truth, the filter
+    estimates, the LQR acts on the estimate.
 
     Parameters
     ----------
     est : EKF
-        The filter (reset first; its ``function`` is called once per sample).
+        The filter (its ``function`` is called once per sample; reset after).
     t_end : float, optional
         Length (s).
     seed : int, optional
@@ -215,30 +219,20 @@ def record_ekf_inputs(est, t_end: float = 2.0, seed: int = 0) -> np.ndarray:
     """
     from samara_ctrl.closed_loop import simulate_closed_loop
     from samara_ctrl.closed_loop.scenarios import scenario_reference
-    from samara_ctrl.estimation.sensors import SensorBank, measure
     from .lqr import design_lqr
     cplant = est.cplant
     ctrl = design_lqr(cplant, "mimo", dt=est.dt)
     ref, _ = scenario_reference("heave-step", cplant, ctrl.trim, "mimo")
-    res = simulate_closed_loop(cplant, ctrl, t_end, dt=est.dt, trim=ctrl.trim, reference=ref)
-    t, X = np.asarray(res.response.time), np.asarray(res.response.states)[:6]
-    alt = np.concatenate([[0.0], np.cumsum(0.5 * (X[3, 1:] + X[3, :-1]) * np.diff(t))])
-    bank, rng = SensorBank(est.sensors, cplant, est.dt), np.random.default_rng(seed)
     inner, rows = est.function, []
 
     def rec(*args):
         rows.append(np.concatenate([np.asarray(a, dtype=float).ravel(order="F") for a in args]))
         return inner(*args)
 
-    est.reset()
     est.function = rec
-    u_prev = np.asarray(cplant.equilibrium(ctrl.trim)[1][:2], dtype=float)
     try:
-        for k, tk in enumerate(res.t_samples):
-            xt = [np.interp(tk, t, X[i]) for i in range(6)]
-            y = measure(bank, np.array(xt + [np.interp(tk, t, alt), 0.0]), k * est.dt, rng)
-            est.step(u_prev, y)
-            u_prev = np.asarray(res.u_samples[:, k], dtype=float)
+        simulate_closed_loop(cplant, ctrl, t_end, dt=est.dt, trim=ctrl.trim, reference=ref,
+                             estimator=est, sensor_seed=seed)
     finally:
         est.function = inner
         est.reset()
