@@ -145,8 +145,7 @@ def nees_nis(cplant, sensors=None, *, runs: int = 50, t_end: float = 1.0, dt: fl
     conf = real("conf", conf, gt=0, lt=1, what="nees_nis")
     tr = trim if trim is not None else do_trim(cplant.params)
     if ekf is None:
-        ekf = EKF(cplant, sensors, real("dt", dt, gt=0, unit="s", what="nees_nis"), trim=tr,
-                  compiled=True)
+        ekf = EKF(cplant, sensors, real("dt", dt, gt=0, unit="s", what="nees_nis"), trim=tr)
     dt, n = ekf.dt, ekf.n
     mc = SensorSet(ekf.sensors.name, tuple(dataclasses.replace(s, bias=0.0, bias_rw=0.0)
                                            for s in ekf.sensors))

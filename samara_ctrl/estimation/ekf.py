@@ -239,6 +239,7 @@ class EKF:
                                                ["x", "u"], ["Phi"])
         self.process_noise = ca.Function("ekf_process_noise", [xa, u, qs], [Qd],
                                          ["x", "u", "q"], ["Q_d"])
+        predict = ca.Function("ekf_predict", [xa, u, qs], [xk, phi, Qd])
         # measurement: the sensors' map on the truth vector built from the estimate
         hs = measurement_function(self.sensors, self.cplant)
         xt = ca.vertcat(xa[:7], xa[7] if self.wind else 0.0)
@@ -252,9 +253,8 @@ class EKF:
         # the step: predict over the last interval, update with the new sample
         x, P = ca.SX.sym("xhat", n), ca.SX.sym("P", n, n)
         y, q, r = ca.SX.sym("y", m), ca.SX.sym("q", n), ca.SX.sym("r", m)
-        xp = self.transition(x, u)
-        F = self.transition_jacobian(x, u)
-        Pp = F @ P @ F.T + self.process_noise(x, u, q)
+        xp, F, Qd = predict(x, u, q)                   # one call: shared subexpressions
+        Pp = F @ P @ F.T + Qd
         H = ca.jacobian(self.output(xa, u), xa)
         Hf = ca.Function("ekf_H", [xa, u], [H])
         mask = r > 0
@@ -268,7 +268,8 @@ class EKF:
         IKH = ca.DM.eye(n) - K @ Hm
         Pn = IKH @ Pp @ IKH.T + K @ R @ K.T          # Joseph form
         Pn = 0.5 * (Pn + Pn.T)
-        self.function = ca.Function("ekf_step", [x, P, u, y, q, r], [xn, Pn, innov, S],
+        outs = ca.cse([xn, Pn, innov, S])              # merge repeated subexpressions
+        self.function = ca.Function("ekf_step", [x, P, u, y, q, r], outs,
                                     ["xhat", "P", "u", "y", "q", "r"],
                                     ["xhat_next", "P_next", "innovation", "S"])
 

@@ -95,7 +95,8 @@ class OutputFeedback:
         :data:`~samara_ctrl.estimation.DEFAULT_SENSORS`).
     estimator : EKF, optional
         Default ``EKF(cplant, sensors, dt, trim=trim, p0="steady")``: a
-        filter that has flown the trimmed descent before ``t = 0``.
+        filter that has flown the trimmed descent before ``t = 0`` (the SX
+        function; pass an ``EKF(..., compiled=True)`` for the C step).
     dt : float
         Sample time (s).
     trim : TrimResult
@@ -113,7 +114,7 @@ class OutputFeedback:
     def __init__(self, cplant, sensors, estimator, dt, trim, seed=0):
         from .observability import CONTROLLED_STATES, require_observable, _report
         if estimator is None:
-            estimator = EKF(cplant, sensors, dt, trim=trim, compiled=True, p0="steady")
+            estimator = EKF(cplant, sensors, dt, trim=trim, p0="steady")
         elif sensors is not None and sensor_set(sensors) != estimator.sensors:
             raise InputError(f"sensors {sensor_set(sensors).name!r} differ from the estimator's "
                              f"{estimator.sensors.name!r}; give one of them")
