@@ -45,7 +45,8 @@ from .transcription import ShootingLayout
 from . import codegen
 from .ocp import CODEGEN_QP_SOLVERS, DEFAULT_QPSOL
 from .prediction import compiled_stage_function, stage_function, stage_jacobian, wind_sensitivity
-from .rti import build_rti_step, call_step, compile_rti_step, wind_fit_function
+from .rti import (BufferedCall, build_rti_step, call_step, compile_rti_step,
+                  stage_linearisation, wind_fit_function)
 
 __all__ = ["MPCSolver", "StepFailure", "StepSolution"]
 
@@ -185,14 +186,16 @@ class MPCSolver:
         self._step = self._step_sym = self._wind_fit = None
         if self.solver == "rti-compiled":
             self.nlpsol = None
-            self._step_sym = self._build_step(nlp, Fmap, gap_sign)
+            self._step_sym = self._build_step(Fmap)
             self._step = self._step_sym
             if st.codegen:
                 self._step = compile_rti_step(self._step_sym, st.qp_solver, st.cflags)
                 self.compiled = self._step is not self._step_sym
                 fit = wind_fit_function(self.F_dw, np.diag(self.Q))
-                self._wind_fit = codegen.compile_source(fit.name(), codegen.generate_source(
-                    [fit], fit.name()), fit, st.cflags, what="wind estimate")
+                self._wind_fit = BufferedCall(codegen.compile_source(
+                    fit.name(), codegen.generate_source([fit], fit.name()), fit, st.cflags,
+                    what="wind estimate"))
+            self._step = BufferedCall(self._step)
         else:
             self.nlpsol = self._nlpsol(nlp, eq, Fmap, gap_sign)
 
@@ -253,7 +256,7 @@ class MPCSolver:
         ws, ps, _, _, Js, _ = self.layout.transcribe(ca.SX, Fmap, gap_sign, self._wts)
         return ca.Function("mpc_cost_hess", [ws, ps], [ca.hessian(Js, ws)[0]])
 
-    def _build_step(self, nlp, Fmap, gap_sign):
+    def _build_step(self, Fmap):
         qpsol = self.settings.qp_solver if self.settings.qp_solver in CODEGEN_QP_SOLVERS \
             else DEFAULT_QPSOL
         opts = self._qp_options(qpsol)
@@ -261,7 +264,8 @@ class MPCSolver:
             opts["hpipm"].update({k: RTI_QP_TOL for k in _HPIPM_RES})
         if self.solver == "rti-compiled":
             opts.update(self.settings.solver_options or {})
-        return build_rti_step(nlp, self._gn_hessian(Fmap, gap_sign),
+        lin = stage_linearisation(lambda fm: self._transcribe(fm, 1.0)[0], self.F, self.N)
+        return build_rti_step(lin, self._gn_hessian(Fmap, 1.0),
                               (self._lbw, self._ubw, self._lbg, self._ubg), self.layout,
                               qpsol, opts)
 
@@ -285,7 +289,7 @@ class MPCSolver:
         """
         if self._wind_fit is not None:
             wh, ok = self._wind_fit(x_prev, u_prev, w_hat, x)
-            return float(wh) if float(ok) else None
+            return float(wh[0]) if ok[0] else None
         wh = w_hat
         W = np.diag(self.Q)
         for _ in range(2):
@@ -318,9 +322,7 @@ class MPCSolver:
         casadi.Function
         """
         if self._step_sym is None:
-            F_sx = self.F
-            nlp, _ = self._transcribe(F_sx.map(self.N, "serial"), 1.0)
-            self._step_sym = self._build_step(nlp, F_sx.map(self.N, "serial"), 1.0)
+            self._step_sym = self._build_step(self.F.map(self.N, "serial"))
         return self._step_sym
 
     def _nlpsol(self, nlp, eq, Fmap, gap_sign):

@@ -47,9 +47,9 @@ import numpy as np
 
 from . import codegen
 
-__all__ = ["build_rti_step", "compile_rti_step", "generate_step_source", "fix_hpipm_source",
+__all__ = ["build_rti_step", "stage_linearisation", "compile_rti_step", "generate_step_source", "fix_hpipm_source",
            "hpipm_flags", "STATUS", "QP_FEAS_TOL",
-           "STEP_INPUTS", "STEP_OUTPUTS", "wind_fit_function", "call_step"]
+           "STEP_INPUTS", "STEP_OUTPUTS", "wind_fit_function", "call_step", "BufferedCall"]
 
 #: Largest violation of the QP's constraints by its solution for a usable step.
 QP_FEAS_TOL = 1e-6
@@ -133,13 +133,69 @@ def generate_step_source(step: ca.Function) -> str:
     return fix_hpipm_source(codegen.generate_source([step], step.name()))
 
 
-def build_rti_step(nlp, hess, bounds, layout, qpsol: str, qp_options: dict) -> ca.Function:
+def stage_linearisation(transcribe, F: ca.Function, N: int) -> tuple:
+    """The constraint values and Jacobian of the NLP from one Jacobian per stage.
+
+    ``ca.jacobian`` of the whole multiple-shooting NLP colours its columns
+    with ``na + nu`` (12 for "mimo") forward directions through the stage
+    map, though a stage map sees only its ``x`` and ``u`` (8): here each
+    stage's ``(F, dF/dx, dF/du)`` is one SX function (mapped over the N
+    intervals, about 45 % fewer operations), and the NLP is transcribed a
+    second time with the stage map replaced by its affine model about the
+    linearisation point, whose value and Jacobian at that point are the
+    NLP's own.
+
+    Parameters
+    ----------
+    transcribe : callable
+        ``transcribe(stage_map) -> nlp`` (``{"x", "p", "f", "g"}``, MX) for a
+        stage map ``(X (6 x N), U (2 x N), W (1 x N)) -> X+``.
+    F : casadi.Function
+        The stage map ``F(x, u, w)`` (SX).
+    N : int
+        Intervals.
+
+    Returns
+    -------
+    casadi.Function
+        ``rti_lin(w, p) -> (grad J, g, dg/dw)``.
+    """
+    rec = {}
+
+    def record(X, U, W):
+        rec["args"] = (X, U, W)
+        return X
+
+    nlp0 = transcribe(record)
+    points = ca.Function("rti_points", [nlp0["x"], nlp0["p"]], list(rec["args"]))
+    x, u, wd = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("w")
+    xn = F(x, u, wd)
+    fab = ca.Function("rti_stage_lin", [x, u, wd],
+                      [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)]).map(N, "serial")
+    fb, A, B, dx, du = (ca.SX.sym(n, *sh) for n, sh in
+                        (("fb", (6, 1)), ("A", (6, 6)), ("B", (6, 2)), ("dx", (6, 1)),
+                         ("du", (2, 1))))
+    aff = ca.Function("rti_affine", [fb, A, B, dx, du],
+                      [fb + ca.mtimes(A, dx) + ca.mtimes(B, du)]).map(N, "serial")
+    Fb, As, Bs = ca.MX.sym("Fb", 6, N), ca.MX.sym("A", 6, 6 * N), ca.MX.sym("B", 6, 2 * N)
+    Xb, Ub = ca.MX.sym("Xb", 6, N), ca.MX.sym("Ub", 2, N)
+    nlp = transcribe(lambda X, U, W: aff(Fb, As, Bs, X - Xb, U - Ub))
+    w, p, J, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+    lin_aff = ca.Function("rti_lin_affine", [w, p, Fb, As, Bs, Xb, Ub],
+                          [ca.gradient(J, w), g, ca.jacobian(g, w)])
+    w0, p0 = ca.MX.sym("w", w.numel()), ca.MX.sym("p", p.numel())
+    X0, U0, W0 = points(w0, p0)
+    F0, A0, B0 = fab(X0, U0, W0)
+    return ca.Function("rti_lin", [w0, p0], lin_aff(w0, p0, F0, A0, B0, X0, U0))
+
+
+def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict) -> ca.Function:
     """The RTI step of a transcribed problem as one (code-generatable) CasADi function.
 
     Parameters
     ----------
-    nlp : dict
-        ``{"x": w, "p": p, "f": J, "g": g}`` in MX (the solver's NLP, gap
+    lin : casadi.Function
+        ``(w, p) -> (grad J, g, dg/dw)`` (:func:`stage_linearisation`; gap
         sign +1).
     hess : casadi.Function
         ``(w, p) -> H``: the Gauss-Newton Hessian (the cost's).
@@ -157,10 +213,8 @@ def build_rti_step(nlp, hess, bounds, layout, qpsol: str, qp_options: dict) -> c
     casadi.Function
         ``rti_step`` with the signature of the module doc.
     """
-    w, p, J, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
     lbw, ubw, lbg, ubg = (ca.DM(np.asarray(b, dtype=float)) for b in bounds)
-    nw, ng, na, nx = layout.nw, g.numel(), layout.na, layout.nx
-    lin = ca.Function("rti_lin", [w, p], [ca.gradient(J, w), g, ca.jacobian(g, w)])
+    nw, ng, na, nx = layout.nw, lin.size1_out(1), layout.na, layout.nx
     Hsp = hess.sparsity_out(0)
     Asp = lin.sparsity_out(2)
     qp = ca.conic("rti_qp", qpsol, {"h": Hsp, "a": Asp}, dict(qp_options))
@@ -187,8 +241,9 @@ def build_rti_step(nlp, hess, bounds, layout, qpsol: str, qp_options: dict) -> c
     finite = ca.fabs(total) < 1e300                  # false for NaN and inf
     status = ca.if_else(finite, ca.if_else(viol > QP_FEAS_TOL, 1, 0), 2)
     perm_w, perm_g = layout.shift_index(), layout.shift_multipliers_index()
-    outs = [wn[layout._iu[0].tolist()], wn[perm_w.tolist()], lam_x[perm_w.tolist()],
-            lam_g[perm_g.tolist()], status, wn, lam_x, lam_g]
+    outs = [ca.densify(o) for o in (
+        wn[layout._iu[0].tolist()], wn[perm_w.tolist()], lam_x[perm_w.tolist()],
+        lam_g[perm_g.tolist()], status, wn, lam_x, lam_g)]
     return ca.Function("rti_step", [a0, x_ref, u_ref, P, wind, w0, lam_x0, lam_g0], outs,
                        list(STEP_INPUTS), list(STEP_OUTPUTS))
 
@@ -252,12 +307,51 @@ def wind_fit_function(F_dw: ca.Function, W) -> ca.Function:
                        ["x_prev", "u_prev", "w_hat", "x"], ["w_new", "ok"])
 
 
-def call_step(step: ca.Function, pv, na: int, nx: int, w0, lam_x0, lam_g0) -> tuple:
+class BufferedCall:
+    """A CasADi function called on preallocated numpy buffers (``Function.buffer``).
+
+    A plain ``fn(*args)`` from Python converts every argument to a DM and
+    every result back (about 60 us for the step, more than its QP's
+    iteration); this copies the arguments into fixed arrays and evaluates in
+    place (a few us).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Dense inputs and outputs.
+
+    Attributes
+    ----------
+    res : list of ndarray
+        The outputs of the last call (overwritten by the next one: copy what
+        you keep).
+    """
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        for dst, src in zip(self.args, args):
+            dst[:] = np.ravel(src, order="F")
+        rc = self._eval()
+        if rc:
+            raise RuntimeError(f"{self.fn.name()}: evaluation failed (return code {rc})")
+        return self.res
+
+
+def call_step(step, pv, na: int, nx: int, w0, lam_x0, lam_g0) -> tuple:
     """Call the step function with the solver's parameter vector.
 
     Parameters
     ----------
-    step : casadi.Function
+    step : casadi.Function or BufferedCall
         The step (compiled or not).
     pv : ndarray
         ``[a0, x_ref, u_ref, vec(P), wind]``
@@ -281,6 +375,6 @@ def call_step(step: ca.Function, pv, na: int, nx: int, w0, lam_x0, lam_g0) -> tu
     except RuntimeError:                 # the QP solver's failure ends the generated call
         nan = np.full(np.size(w0), np.nan)
         return nan, nan, np.full(np.size(lam_g0), np.nan), 3, STATUS[3]
-    flag = int(out[4])
-    return (np.asarray(out[5]).ravel(), np.asarray(out[6]).ravel(), np.asarray(out[7]).ravel(),
-            flag, STATUS.get(flag, f"status {flag}"))
+    flag = int(np.ravel(out[4])[0])
+    return (np.array(out[5], dtype=float).ravel(), np.array(out[6], dtype=float).ravel(),
+            np.array(out[7], dtype=float).ravel(), flag, STATUS.get(flag, f"status {flag}"))

@@ -145,12 +145,9 @@ class ShootingLayout:
         -------
         ndarray
         """
-        w = np.zeros(self.nw)
-        for k in range(self.N + 1):
-            w[self._ia[k]] = a0
-        for k in range(self.N):
-            w[self._iu[k]] = a0[self.nx:self.nx + self.nu]
-        return w
+        a0 = np.asarray(a0, dtype=float)
+        stage = np.concatenate([a0, a0[self.nx:self.nx + self.nu]])
+        return np.concatenate([np.tile(stage, self.N), a0])
 
     def shift_index(self) -> np.ndarray:
         """Gather index of :meth:`shift`: ``shift(w) == w[shift_index()]``.
