@@ -17,7 +17,8 @@ through its wind input) and the biases of the sensors that ask for it
   (:func:`~samara_ctrl.estimation.sensors.measurement_function`) plus the
   bias states; a channel with latency ``L`` is predicted to first order,
   ``h(x) - L dh/dt``; a channel with ``r_i <= 0`` (no new sample) is
-  skipped; the covariance update is the Joseph form.
+  skipped; the update is iterated (``iterations``, relinearised at the
+  updated estimate) and the covariance update is the Joseph form.
 
 The whole step is ONE CasADi SX function (no callbacks, exportable as C)::
 
@@ -106,9 +107,15 @@ class EKF:
         Initial standard deviations (default :data:`DEFAULT_P0`), or
         ``"steady"``: the covariance the filter settles to after 20 s of
         trimmed flight from :data:`DEFAULT_P0` (a filter that has flown the
-        steady descent before ``t = 0``).
+        steady descent before ``t = 0``), the bias states kept at their
+        prior (the estimate starts at zero bias).
     trim : TrimResult, optional
         For the default ``x0``.
+    iterations : int, optional
+        Linearisations of the update (default 2: the iterated EKF, one
+        relinearisation at the updated estimate; 1 is the plain EKF).  The
+        gyros see ``theta`` through ``phi_dot sin(theta)``, bilinear enough
+        that a single linearisation of a wide prior is overconfident.
     compiled : bool, optional
         Compile the step to C through the verified cache
         (:func:`samara_ctrl.controllers.codegen.compile_functions`); the SX
@@ -138,11 +145,13 @@ class EKF:
 
     def __init__(self, cplant, sensors=None, dt: float = 0.02, *, wind: bool = True,
                  biases: bool = True, substeps: int = 4, q=None, r=None, x0=None, p0=None,
-                 trim=None, compiled: bool = False):
+                 trim=None, compiled: bool = False, iterations: int = 2):
         self.cplant = cplant
         self.sensors = sensor_set(sensors)
         self.dt = real("dt", dt, gt=0, unit="s", what="EKF")
         self.substeps = int(real("substeps", substeps, ge=1, integer=True, what="EKF"))
+        self.iterations = int(real("iterations", iterations, ge=1, le=10, integer=True,
+                                   what="EKF"))
         self.wind = bool(wind)
         names = list(cplant.states) + ["z"] + (["w"] if wind else [])
         kinds = list(names)
@@ -184,7 +193,11 @@ class EKF:
                              f"got {x0.size}")
         self._x0, self._P0 = x0, np.diag(sd0 ** 2)
         if steady:
-            self._P0 = self.settled_covariance()
+            P = self.settled_covariance()
+            for i, _ in self._bias_rows:           # the biases stay at their prior: the
+                P[i, :] = P[:, i] = 0.0            # estimate starts at zero bias
+                P[i, i] = sd0[i] ** 2
+            self._P0 = P
         self.reset()
 
     def settled_covariance(self, seconds: float = 20.0) -> np.ndarray:
@@ -258,13 +271,17 @@ class EKF:
         H = ca.jacobian(self.output(xa, u), xa)
         Hf = ca.Function("ekf_H", [xa, u], [H])
         mask = r > 0
-        Hm = ca.diag(mask) @ Hf(xp, u)
-        innov = mask * (y - self.output(xp, u))
         R = ca.diag(ca.if_else(mask, r, 1.0))
-        S = Hm @ Pp @ Hm.T + R
-        S = 0.5 * (S + S.T)
-        K = ca.solve(S, Hm @ Pp).T
-        xn = xp + K @ innov
+        innov = mask * (y - self.output(xp, u))        # the a-priori innovation
+        xi, S = xp, None
+        for _ in range(self.iterations):               # iterated update (Gauss-Newton)
+            Hm = ca.diag(mask) @ Hf(xi, u)
+            Si = Hm @ Pp @ Hm.T + R
+            Si = 0.5 * (Si + Si.T)
+            S = Si if S is None else S                 # S of the a-priori innovation
+            K = ca.solve(Si, Hm @ Pp).T
+            xi = xp + K @ (mask * (y - self.output(xi, u)) - Hm @ (xp - xi))
+        xn = xi
         IKH = ca.DM.eye(n) - K @ Hm
         Pn = IKH @ Pp @ IKH.T + K @ R @ K.T          # Joseph form
         Pn = 0.5 * (Pn + Pn.T)

@@ -337,7 +337,8 @@ _BARO = Sensor("baro", "altitude", noise_sd=0.1, bias=2.0, quantum=0.001, rate_h
                latency=0.02)
 _RANGE = Sensor("range", "altitude", noise_sd=0.01, quantum=0.001, rate_hz=25.0, latency=0.02)
 _ACC = Sensor("accel", "specific_force", noise_density=175e-6 * _G0, rate_hz=1600.0,
-              bias=(0.03 * _G0, -0.02 * _G0, 0.025 * _G0), full_scale=24 * _G0, quantum=0.0)
+              bias=(0.03 * _G0, -0.02 * _G0, 0.025 * _G0), full_scale=24 * _G0, quantum=0.0,
+              estimate_bias=True)
 _MOCAP = tuple(Sensor(f"mocap_{k}", k, noise_sd=sd, rate_hz=50.0) for k, sd in
                (("theta", 0.1 * _DEG), ("theta_dot", 0.01), ("phi_dot", 0.01), ("v0", 0.002)))
 
