@@ -64,7 +64,7 @@ def contract_header(steps, meta: dict) -> str:
            "f_incref() once, mem = f_checkout() once, then f(...) every sample.",
            "",
            f"Sample time {dt:g} s ({1.0 / dt:g} Hz); call each step once per sample."]
-    body = [f"#ifndef SAMARA_CTRL_CONTROLLER_H\n#define SAMARA_CTRL_CONTROLLER_H\n",
+    body = ["#ifndef SAMARA_CTRL_CONTROLLER_H\n#define SAMARA_CTRL_CONTROLLER_H\n",
             "/*\n" + _c_comment(top) + "\n */\n",
             f'#include "{GENERATED}.h"\n',
             f"#define SAMARA_DT {dt!r} /* s */",
@@ -256,8 +256,10 @@ def readme(steps, meta: dict, files) -> str:
              f"  {CONTRACT}  the I/O contract: order and units of every input and output,",
              "      sample rate, actuator limits, work-array sizes (F_SZ_ARG/RES/IW/W)",
              f"  {HARNESS}  test harness: runs one step over a CSV of inputs, times each call",
-             "  *_inputs.csv  sample inputs of each step (one row per call)", ""]
-    extra = [f for f in files if f.endswith((".o", "harness")) or f.endswith("_outputs.csv")]
+             "  *_inputs.csv  sample inputs of each step (one row per call)",
+             "  .samara-ctrl-manifest.json  which files the export wrote (never overwrites others)",
+             ""]
+    extra = [f for f in files if f.endswith((".o", ".su", "harness", "_outputs.csv"))]
     if extra:
         lines += ["Built at export time (when a C compiler is found): " + ", ".join(extra), ""]
     lines += ["Steps:"]
@@ -273,9 +275,10 @@ def readme(steps, meta: dict, files) -> str:
               f"  cc -O2 -std=c99 {cf + ' ' if cf else ''}{HARNESS} {GENERATED}.o -o harness "
               f"{lf + ' ' if lf else ''}-lm",
               f"  ./harness {first} {first}_inputs.csv {first}_outputs.csv 20", "",
-              "The harness prints the median and p99 time of one call.  The step is pure:",
-              "its state (the LQR's integrator z) is an input and an output, so the",
-              "caller keeps it between samples (z = z_next)."]
+              "The harness prints the median and p99 time of one call.  Every step is pure:",
+              "its state (the LQR's integrator z, the MPC's warm start, the EKF's estimate",
+              "and covariance) is an input and an output, so the caller keeps it between",
+              "samples (z = z_next, w0 = w_next, xhat = xhat_next, P = P_next)."]
     if lf:
         lines += ["", "The MPC step calls HPIPM: the flags above point at the libhpipm and",
                   "libblasfeo of the CasADi installation used for the export; on the flight",

@@ -201,7 +201,8 @@ def lqr_step(ctrl, references) -> dict:
             "title": f"LQR law (loop {ctrl.loop}) of {ctrl.cplant.params.name!r}",
             "inputs": [("x", [(s, UNITS[s]) for s in CL_STATES]),
                        ("ref", [("theta_ref", "rad"), ("v0_ref", "m/s")]), ("z", z_el)],
-            "outputs": [("u", [(s, UNITS[s]) for s in (INPUT_NAMES[0], INPUT_NAMES[1])]), ("z_next", z_el),
+            "outputs": [("u", [(s, UNITS[s]) for s in (INPUT_NAMES[0], INPUT_NAMES[1])]),
+                        ("z_next", z_el),
                         ("status", [("status", "0 ok, 1 unreachable, 2 not converged")])],
             "notes": notes, "samples": _lqr_samples(ctrl)}
 

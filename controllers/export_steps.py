@@ -21,7 +21,7 @@ __all__ = ["MPCExportUnavailable", "mpc_step", "ekf_step", "record_mpc_inputs",
 
 
 class MPCExportUnavailable(InputError):
-    """``controller="mpc"`` without a code-generatable MPC step (the message says what is needed)."""
+    """``controller="mpc"`` without a code-generatable MPC step (the message says what)."""
 
 
 def _generic_step(fn: ca.Function, title: str, labels: dict, samples, notes=()) -> dict:

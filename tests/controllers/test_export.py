@@ -225,16 +225,21 @@ def test_exported_mpc_matches_python_step_on_recorded_inputs(cplant, qpsol, tmp_
     c, _ = _run_harness(tmp_path / "m", "samara_mpc_step", rows, tmp_path)
     assert c.shape == py.shape
     failed_c, failed_py = np.isnan(c[:, 0]), np.isnan(py[:, 0])
-    assert np.array_equal(failed_c, failed_py), \
-        f"C calls failed on {failed_c.sum()} rows, Python on {failed_py.sum()}"
     assert failed_py.sum() <= 0.01 * len(rows), "the recorded inputs are solvable"
-    c, py = c[~failed_py], py[~failed_py]
+    both = ~failed_c & ~failed_py
+    assert both.sum() >= 0.9 * len(rows), \
+        f"C calls failed on {failed_c.sum()} of {len(rows)} rows, Python on {failed_py.sum()}"
+    check_failures = lambda: np.testing.assert_array_equal(  # noqa: E731 - checked last
+        failed_c, failed_py, err_msg=f"C calls failed on {failed_c.sum()} rows, Python on "
+                                     f"{failed_py.sum()}")
+    c, py = c[both], py[both]
     nu = fn.nnz_out(0)
     _assert_close(c[:, :nu], py[:, :nu], "u0")
     k = sum(fn.nnz_out(i) for i in range(4))
     assert np.array_equal(c[:, k], py[:, k]), "status"
     scale = np.max(np.abs(py), axis=0)
     _assert_close(c, py, "all outputs", floor=np.maximum(1e-6 * scale, 1e-12))
+    check_failures()
 
 
 def test_lqr_function_flags_an_unreachable_reference(cplant):
@@ -291,10 +296,12 @@ def test_missing_compiler_writes_sources_and_names_what_to_install(tmp_path, mon
     assert not (out / "harness").exists()
 
 
-def test_mpc_without_compiled_step_is_a_clear_error(tmp_path):
+def test_mpc_without_compiled_step_is_a_clear_error(tmp_path, monkeypatch):
+    """Without ``MPCSolver.step_function`` (the compiled RTI solver) ``--controller mpc``
+    is refused, before anything is written."""
     from samara_ctrl.controllers import mpc_solver
     if hasattr(mpc_solver.MPCSolver, "step_function"):
-        pytest.skip("the MPC has a compiled step: exported by test_exported_mpc_*")
+        monkeypatch.delattr(mpc_solver.MPCSolver, "step_function")
     with pytest.raises(MPCExportUnavailable, match="compiled RTI solver"):
         export_controller("norberg", "mpc", out=tmp_path / "m")
     assert not (tmp_path / "m").exists()
