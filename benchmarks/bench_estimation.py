@@ -7,7 +7,7 @@
   (Norberg, 50 Hz, 11 states, 5 channels);
 * NEES / NIS averages over ``--runs`` Monte-Carlo runs of ``--t-end`` s
   (:func:`samara_ctrl.estimation.nees_nis`) with their 95 % chi^2 band;
-* per-state RMS estimation error of the output-feedback LQR in the
+* per-state RMS estimation error of the output-feedback LQR and MPC in the
   heave-step, pitch-step and gust scenarios with the default sensors, beside
   the scenario's criteria.
 
@@ -75,12 +75,14 @@ def main():
     res = nees_nis(cp, DEFAULT_SENSORS, runs=args.runs, t_end=args.t_end, trim=tr)
     print(f"consistency ({time.perf_counter() - t0:.1f} s): {res.summary()}; "
           f"{'inside' if res.consistent else 'OUTSIDE'} the band")
-    for scenario in ("heave-step", "pitch-step", "gust"):
-        out = run_scenario("norberg", scenario, "lqr", sensors=DEFAULT_SENSORS)
-        m = out["metrics"]
-        rms = ", ".join(f"{k} {v:.2e}" for k, v in m["estimation_rms"].items())
-        print(f"LQR {scenario} with {DEFAULT_SENSORS}: criteria hold {m['criteria_hold']}; "
-              f"RMS estimation error (SI) {rms}")
+    for controller in ("lqr", "mpc"):
+        for scenario in ("heave-step", "pitch-step", "gust"):
+            out = run_scenario("norberg", scenario, controller, sensors=DEFAULT_SENSORS)
+            m = out["metrics"]
+            rms = ", ".join(f"{k} {v:.2e}" for k, v in m["estimation_rms"].items())
+            print(f"{controller.upper()} {scenario} with {DEFAULT_SENSORS}: criteria hold "
+                  f"{m['criteria_hold']}, fallbacks {m['fallbacks']}; RMS estimation error (SI) "
+                  f"{rms}")
 
 
 if __name__ == "__main__":
