@@ -140,7 +140,28 @@ def test_nees_and_nis_inside_the_95_percent_band(cp, tr):
     assert res.nees_in_band > 0.8 and res.nis_in_band > 0.75, res.summary()
 
 
-@pytest.mark.parametrize("scenario", ["heave-step", "pitch-step"])
+def test_nees_test_catches_an_overconfident_filter(cp, tr):
+    """The same Monte Carlo with a filter that trusts its sensors 10 x too much fails."""
+    bad = EKF(cp, "imu-baro", 0.02, trim=tr, r=SENSOR_SETS["imu-baro"].variance(0.02) / 10)
+    res = nees_nis(cp, runs=20, t_end=0.5, trim=tr, seed=2, ekf=bad)
+    assert not res.consistent and res.nis_mean > res.nis_band[1], res.summary()
+
+
+def test_latency_compensation_and_skipped_channels(ekf, cp, tr):
+    xe, ue = cp.equilibrium(tr)
+    x = np.concatenate([xe, [3.0, 0.0, 0.0, 0.0, 0.0]])
+    y = np.asarray(ekf.output(x, ue[:2])).ravel()
+    assert y[4] == pytest.approx(3.0 - 0.02 * xe[3])          # z 20 ms ago: z - L v0
+    ekf.reset(x0=x)
+    meas = y.copy()
+    meas[4] = np.nan                                           # no baro sample this time
+    ekf.step(ue[:2], meas + [0.01, 0, 0, 0, 0])
+    assert ekf.innovation[4] == 0.0 and ekf.innovation[0] != 0.0
+    assert np.allclose(ekf.P, ekf.P.T) and np.all(np.linalg.eigvalsh(ekf.P) > 0)
+    ekf.reset()
+
+
+@pytest.mark.parametrize("scenario", ["heave-step", "pitch-step", "gust"])
 def test_output_feedback_lqr_meets_the_scenario_criteria(scenario):
     out = run_scenario("norberg", scenario, "lqr", sensors="imu-baro")
     m = out["metrics"]
