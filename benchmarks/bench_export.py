@@ -3,7 +3,7 @@ measured figures, asserts nothing.
 
 For Norberg's samara at 50 Hz, ``export_controller`` writes and compiles (system C
 compiler, -O2) the LQR law (heave and mimo loops), the EKF step (default sensors) and the
-compiled RTI MPC step (mimo, N = 20, HPIPM; when ``MPCSolver.step_function`` exists), then
+compiled RTI MPC step (mimo, N = 20, qrqp or HPIPM; when ``MPCSolver.step_function`` exists), then
 the generated harness times every C call on the sample inputs (recorded in a Python
 closed-loop run for the MPC and the EKF, the trim perturbed for the LQR) with
 ``clock_gettime``: median and p99 over all calls.  Beside each C time the same step in
@@ -12,7 +12,7 @@ Python (CasADi's virtual machine, ``Function.__call__``) on the same inputs.
 Targets: EKF step <= 50 us in C; exported MPC step <= 0.5 ms median.  The machine is
 shared (``uptime`` before and after): read the p99 with that in mind.
 
-Run:  python benchmarks/bench_export.py  [--repeats N] [--no-mpc] [--qpsol hpipm|qrqp]
+Run:  python benchmarks/bench_export.py  [--repeats N] [--no-mpc] [--qpsol qrqp|hpipm]
 """
 
 import argparse
@@ -81,7 +81,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20, help="harness passes over the inputs")
     ap.add_argument("--no-mpc", action="store_true", help="skip the MPC step")
-    ap.add_argument("--qpsol", default="hpipm", choices=["hpipm", "qrqp"])
+    ap.add_argument("--qpsol", default="qrqp", choices=["qrqp", "hpipm"])
     args = ap.parse_args(argv)
     import casadi as ca
     from samara_ctrl.controllers import controlled_plant, design_lqr

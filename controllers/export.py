@@ -217,7 +217,7 @@ def _size(obj: Path) -> dict:
 def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | None = None,
                       dt: float = 0.02, estimator: str | None = None, out,
                       force: bool = False, compile: bool = True, references=None,
-                      qpsol: str = "hpipm", repeats: int = 20) -> ExportResult:
+                      qpsol: str = "qrqp", repeats: int = 20) -> ExportResult:
     """Write a controller (and estimator) as self-contained C into ``out``.
 
     Parameters
@@ -243,9 +243,10 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         LQR references whose Python targets are stored in the C step (see
         :func:`lqr_step_function`); default the closed-loop scenarios' step
         targets (:func:`scenario_references`).
-    qpsol : {"hpipm", "qrqp"}, optional
-        QP solver of the exported MPC step (HPIPM links ``libhpipm`` and
-        ``libblasfeo``; qrqp is plain generated C).
+    qpsol : {"qrqp", "hpipm"}, optional
+        QP solver of the exported MPC step: qrqp (default; plain generated
+        C) or HPIPM (links ``libhpipm`` and ``libblasfeo``; its generated
+        step fails every call with CasADi 3.8.2 here, see the tests).
     repeats : int, optional
         Passes of the harness over the sample inputs when timing.
 

@@ -51,7 +51,7 @@ def _matrix(name, n, unit):
     return [(f"{name}[{i},{j}]", unit) for j in range(n) for i in range(n)]
 
 
-def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float = 1.0) -> dict:
+def mpc_step(cplant, loop: str, dt: float, qpsol: str = "qrqp", *, t_end: float = 1.0) -> dict:
     """The MPC's compiled RTI step as an exported step (function, contract, recorded inputs).
 
     Parameters
