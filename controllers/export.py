@@ -11,9 +11,11 @@ The steps:
 
 ``samara_lqr_step(x, ref, z) -> (u, z_next, status)``
     :class:`~samara_ctrl.controllers.lqr.LQRController` as ONE function:
-    the target ``(x_ref, u_ref)`` of the reference by Newton's method on the
-    model's own equilibrium equations (the AD Jacobian; a fixed number of
-    iterations from the design trim, so the C time is constant), then
+    the target ``(x_ref, u_ref)`` of the reference - the Python controller's
+    own numbers for the design point and the stored references (default the
+    scenarios' step targets), else Newton's method on the model's own
+    equilibrium equations (the AD Jacobian; a fixed number of iterations
+    from the design trim, so the C time is constant) - then
     ``u = clip(u_ref - K [x - x_ref; z])`` and the conditional integration
     ``z_next = z + dt (y - ref)`` unless a moved input saturated - exactly
     the Python controller's ``__call__``.  ``status`` is 0, or 1 when the
@@ -22,9 +24,10 @@ The steps:
     there), or 2 when the Newton iterations did not converge.
 ``samara_ekf_step(xhat, P, u, y, q, r) -> (xhat_next, P_next, innovation, S)``
     the EKF of :mod:`samara_ctrl.estimation.ekf` (``--estimator ekf``).
-``samara_mpc_step``
-    the compiled RTI step ``MPCSolver.step_function()``, when the MPC
-    solver has one; without it ``controller="mpc"`` is refused.
+``samara_mpc_step(a0, x_ref, u_ref, P, wind, w0, lam_x0, lam_g0) -> (u0, w_next, ...)``
+    the compiled RTI step ``MPCSolver.step_function()`` (QP solver qrqp by
+    default, or HPIPM), when the MPC solver has one; without it
+    ``controller="mpc"`` is refused (:class:`MPCExportUnavailable`).
 
 Files already in the folder are replaced only if an earlier export wrote
 them and they are unchanged since (the folder's
