@@ -243,8 +243,8 @@ class MPCController(_Targeting):
         """Solve the OCP from ``x`` without touching the controller's state.
 
         A cold start (the state repeated along the horizon), predicted with the
-        vertical wind ``w``.  For ``"rti"`` ``iterations`` Gauss-Newton steps
-        (and ``"rti-compiled"``) are taken (each re-linearising at the previous result), converging to
+        vertical wind ``w``.  For ``"rti"`` / ``"rti-compiled"`` ``iterations``
+        Gauss-Newton steps are taken (each re-linearising at the previous result), converging to
         the NLP solution.
 
         Parameters

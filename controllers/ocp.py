@@ -34,7 +34,13 @@ fails there with its name.  Solvers (``solver=``):
               :meth:`~samara_ctrl.controllers.mpc_solver.MPCSolver.step_function`),
               called once per sample with no Python per stage; its QP solver is
               ``"hpipm"`` (default) or ``"qrqp"``, ``max_iter`` must be 1, and
-              ``solver_options`` are QP-solver (conic) options.
+              ``solver_options`` are QP-solver (conic) options.  The step is
+              compiled with ``cflags`` plus ``-march=native`` (keyed by the
+              CPU, :func:`~samara_ctrl.controllers.rti.cpu_flags`).  Same
+              first move as ``"rti"`` to 1e-8, same closed loops to 1e-7
+              deg; about 2x faster per call in
+              ``benchmarks/bench_mpc_rti.py``.  Not the default yet: the
+              golden outputs record ``"rti"``.
 
 ``"rti"`` / ``"sqp"`` take ``qpsol`` = ``"hpipm"`` (structure-exploiting
 interior point with Riccati recursion, the default), ``"qrqp"`` (CasADi's
