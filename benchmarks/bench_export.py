@@ -64,7 +64,9 @@ def _report(label, res, python_fns):
         w = res.work[s]
         print(f"  {s}:")
         print(f"    work  sz_arg={w[0]} sz_res={w[1]} sz_iw={w[2]} sz_w={w[3]} -> "
-              f"{res.work_bytes[s]} B static arrays; heap 0 B")
+              f"{res.work_bytes[s]} B static arrays; "
+              + ("heap 0 B (no malloc in the generated code)" if res.heap_free
+                 else "the generated code calls malloc"))
         if s in res.stack_bytes:
             print(f"    stack {res.stack_bytes[s]} B (gcc -fstack-usage, deepest generated "
                   f"call chain)")

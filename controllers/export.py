@@ -101,6 +101,8 @@ class ExportResult:
     failed_calls : dict
         ``{step: n}``: harness calls that returned non-zero (a QP solver's
         failure, say); 0 for a healthy step.
+    heap_free : bool
+        No ``malloc``/``calloc``/``realloc`` in the generated code (heap 0 B).
     """
 
     out: Path
@@ -113,6 +115,7 @@ class ExportResult:
     work_bytes: dict = field(default_factory=dict)
     step_time_us: dict = field(default_factory=dict)
     failed_calls: dict = field(default_factory=dict)
+    heap_free: bool = True
 
     def summary(self) -> str:
         """Lines for a terminal: code size, stack/heap and step time per step.
@@ -129,7 +132,8 @@ class ExportResult:
         for s in self.steps:
             w = self.work[s]
             part = [f"{s}: work sz_arg={w[0]} sz_res={w[1]} sz_iw={w[2]} sz_w={w[3]} "
-                    f"({self.work_bytes[s]} B static), heap 0 B"]
+                    f"({self.work_bytes[s]} B static), "
+                    + ("heap 0 B" if self.heap_free else "heap: the code calls malloc")]
             if s in self.stack_bytes:
                 part.append(f"stack {self.stack_bytes[s]} B")
             if s in self.step_time_us:
@@ -330,7 +334,8 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
     work_bytes = {s["name"]: 8 * s["work"][3] + 8 * s["work"][2] + 8 * (s["work"][0] + s["work"][1])
                   for s in steps}
     res = ExportResult(out, written, [s["name"] for s in steps],
-                       {s["name"]: s["work"] for s in steps}, work_bytes=work_bytes)
+                       {s["name"]: s["work"] for s in steps}, work_bytes=work_bytes,
+                       heap_free=re.search(r"\b(malloc|calloc|realloc)\s*\(", c_src) is None)
     if not compile:
         return res
     cc = _find_compiler()
