@@ -64,9 +64,10 @@ _OK_STATUS = {
 }
 MOVE_TOL = 1e-6
 #: HPIPM's residual tolerances in the compiled RTI step: at ``1e-8`` (``"rti"``)
-#: HPIPM stalls at its iteration limit on most steps (a status ``"rti"``
-#: ignores, a failed call in generated code); at ``1e-7`` it converges in
-#: about 12 iterations to the same first move (measured: 1e-14 apart).
+#: HPIPM stalls at its iteration limit on hard steps (its complementarity
+#: residual stops at 1e-8; a status ``"rti"`` ignores, a failed call in
+#: generated code); at ``1e-7`` it converges (median 4-7 iterations in the
+#: scenarios, 12 from a cold start) to the same first move (1e-14..5e-10 apart).
 RTI_QP_TOL = 1e-7
 _HPIPM_RES = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
 #: A first move outside the limits by at most this fraction of the per-sample
