@@ -223,7 +223,8 @@ class SolverSettings:
     cflags : str
         Compiler flags for ``codegen`` (default ``"-O1"``).
     threads : int
-        Evaluate the N intervals on this many threads (default 1).
+        Evaluate the N intervals on this many threads (default 1; the
+        compiled step of ``"rti-compiled"`` is serial).
     solver_options : dict, optional
         Extra options for the solver plugin (ipopt / fatrop options, or
         ``sqpmethod`` options).

@@ -184,3 +184,14 @@ def test_rti_compiled_settings_defaults():
     st = SolverSettings(solver="rti-compiled")
     assert st.qp_solver == "hpipm" and st.iteration_limit == 1
     assert SolverSettings(solver="rti-compiled", qpsol="qrqp").qp_solver == "qrqp"
+
+
+def test_plan_iterates_the_compiled_step(pair):
+    ref, comp = pair
+    x = comp.targets.exact((comp.trim.theta, comp.trim.v0))[0].copy()
+    x[0] += 0.03
+    target = (comp.trim.theta, comp.trim.v0 * 0.97)
+    a, b = ref.plan(x, target, iterations=3), comp.plan(x, target, iterations=3)
+    assert b["status"] == "Solve_Succeeded" and b["iterations"] == 3
+    np.testing.assert_allclose(b["u"], a["u"], rtol=0, atol=TOL_MOVE)
+    assert b["cost"] == pytest.approx(a["cost"], rel=1e-8)
