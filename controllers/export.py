@@ -25,9 +25,15 @@ The steps:
 ``samara_ekf_step(xhat, P, u, y, q, r) -> (xhat_next, P_next, innovation, S)``
     the EKF of :mod:`samara_ctrl.estimation.ekf` (``--estimator ekf``).
 ``samara_mpc_step(a0, x_ref, u_ref, P, wind, w0, lam_x0, lam_g0) -> (u0, w_next, ...)``
-    the compiled RTI step ``MPCSolver.step_function()`` (QP solver qrqp by
-    default, or HPIPM), when the MPC solver has one; without it
-    ``controller="mpc"`` is refused (:class:`MPCExportUnavailable`).
+    the compiled RTI step ``MPCSolver.step_function()`` (QP solver HPIPM by
+    default, as in Python's ``"rti-compiled"``, or qrqp), when the MPC
+    solver has one; without it ``controller="mpc"`` is refused
+    (:class:`MPCExportUnavailable`).  CasADi's generated HPIPM code leaves
+    options unset; :func:`~samara_ctrl.controllers.rti.fix_hpipm_source` is
+    applied to the generated source (as for the Python step).  It links
+    ``libhpipm``/``libblasfeo`` and calls ``malloc``/``free`` in every call
+    (HPIPM's workspace): the harness counts those bytes
+    (``-Wl,--wrap=malloc``), the summary reports them.
 
 Files already in the folder are replaced only if an earlier export wrote
 them and they are unchanged since (the folder's
@@ -51,6 +57,7 @@ from samara_ctrl.output_files import Manifest, atomic_write_text
 
 from . import export_c
 from .codegen import compiler_command
+from .rti import fix_hpipm_source
 from .export_lqr import NEWTON_ITERATIONS, lqr_step, lqr_step_function, scenario_references
 from .export_steps import MPCExportUnavailable, ekf_step, mpc_step
 from .loops import box_limits
@@ -60,7 +67,10 @@ __all__ = ["ExportResult", "ExportCompilerError", "MPCExportUnavailable", "expor
 
 #: Who writes the folder's manifest.
 TOOL = "samara-ctrl export-controller"
-_CFLAGS = ["-O2", "-std=c99"]
+_CFLAGS = ["-std=c99"]
+#: Optimisation levels :func:`export_controller` accepts.
+OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+_HEAP_FLAGS = ["-DSAMARA_COUNT_HEAP", "-Wl,--wrap=malloc", "-Wl,--wrap=free"]
 
 
 class ExportCompilerError(SolverError):
@@ -94,8 +104,7 @@ class ExportResult:
         host (empty when unavailable).
     work_bytes : dict
         ``{step: bytes}``: the static work arrays the step needs
-        (``8 sz_w + sizeof(casadi_int) sz_iw + 8 (sz_arg + sz_res)``); the
-        generated code allocates no heap memory.
+        (``8 sz_w + sizeof(casadi_int) sz_iw + 8 (sz_arg + sz_res)``).
     step_time_us : dict
         ``{step: (median, p99)}`` of one C call on the sample inputs (us).
     failed_calls : dict
@@ -103,6 +112,13 @@ class ExportResult:
         failure, say); 0 for a healthy step.
     heap_free : bool
         No ``malloc``/``calloc``/``realloc`` in the generated code (heap 0 B).
+    heap : dict
+        ``{step: (peak_bytes, mallocs_per_call, not_freed_bytes)}`` measured
+        by the harness (``-Wl,--wrap=malloc``: the generated code's own
+        allocations, not those inside shared libraries); empty when not
+        compiled or the linker cannot wrap.
+    opt : str
+        The optimisation level the code was compiled with.
     """
 
     out: Path
@@ -116,6 +132,29 @@ class ExportResult:
     step_time_us: dict = field(default_factory=dict)
     failed_calls: dict = field(default_factory=dict)
     heap_free: bool = True
+    heap: dict = field(default_factory=dict)
+    opt: str = "-O2"
+
+    def heap_text(self, step: str) -> str:
+        """The heap use of ``step`` in words (measured, or what the source shows).
+
+        Parameters
+        ----------
+        step : str
+            The step's name.
+
+        Returns
+        -------
+        str
+        """
+        if step in self.heap:
+            peak, n, left = self.heap[step]
+            if peak == 0 and n == 0:
+                return "heap 0 B (measured)"
+            return (f"heap USED: {peak} B peak, {n} malloc calls per call (measured)"
+                    + (f", {left} B not freed" if left else ""))
+        return "heap 0 B (no malloc in the code)" if self.heap_free else \
+            "heap USED: the generated code calls malloc (not measured)"
 
     def summary(self) -> str:
         """Lines for a terminal: code size, stack/heap and step time per step.
@@ -128,12 +167,11 @@ class ExportResult:
         if self.code_size:
             c = self.code_size
             lines.append(f"code size: {c['text']} B text, {c['data']} B data, {c['bss']} B bss "
-                         f"({c['object_bytes']} B object file)")
+                         f"({c['object_bytes']} B object file, {self.opt})")
         for s in self.steps:
             w = self.work[s]
             part = [f"{s}: work sz_arg={w[0]} sz_res={w[1]} sz_iw={w[2]} sz_w={w[3]} "
-                    f"({self.work_bytes[s]} B static), "
-                    + ("heap 0 B" if self.heap_free else "heap: the code calls malloc")]
+                    f"({self.work_bytes[s]} B static), " + self.heap_text(s)]
             if s in self.stack_bytes:
                 part.append(f"stack {self.stack_bytes[s]} B")
             if s in self.step_time_us:
@@ -155,7 +193,7 @@ def _generate(steps) -> tuple:
         cg.generate(tmp + os.sep)
         c = Path(tmp, f"{export_c.GENERATED}.c").read_text()
         h = Path(tmp, f"{export_c.GENERATED}.h").read_text()
-    return c, h
+    return fix_hpipm_source(c), h
 
 
 def _find_compiler() -> list:
@@ -224,7 +262,8 @@ def _size(obj: Path) -> dict:
 def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | None = None,
                       dt: float = 0.02, estimator: str | None = None, out,
                       force: bool = False, compile: bool = True, references=None,
-                      qpsol: str = "qrqp", repeats: int = 20) -> ExportResult:
+                      qpsol: str = "hpipm", repeats: int = 20,
+                      opt: str = "-O2") -> ExportResult:
     """Write a controller (and estimator) as self-contained C into ``out``.
 
     Parameters
@@ -250,12 +289,17 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         LQR references whose Python targets are stored in the C step (see
         :func:`lqr_step_function`); default the closed-loop scenarios' step
         targets (:func:`scenario_references`).
-    qpsol : {"qrqp", "hpipm"}, optional
-        QP solver of the exported MPC step: qrqp (default; plain generated
-        C) or HPIPM (links ``libhpipm`` and ``libblasfeo``; its generated
-        step fails every call with CasADi 3.8.2 here, see the tests).
+    qpsol : {"hpipm", "qrqp"}, optional
+        QP solver of the exported MPC step: HPIPM (default, the Python
+        step's; links ``libhpipm`` and ``libblasfeo``, calls ``malloc``) or
+        qrqp (plain generated C, no heap; its generated C fails a few calls
+        where Python's qrqp returns its last iterate: the fallback's case).
     repeats : int, optional
         Passes of the harness over the sample inputs when timing.
+    opt : {"-O0", "-O1", "-O2", "-O3", "-Os"}, optional
+        Optimisation level of the build (default ``"-O2"``; the numbers do
+        not depend on it: C99 without ``-ffast-math`` or ``-march``, IEEE
+        double arithmetic in source order).
 
     Returns
     -------
@@ -278,6 +322,9 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         raise InputError(f"controller must be 'lqr' or 'mpc', got {controller!r}")
     if estimator not in (None, "ekf"):
         raise InputError(f"estimator must be 'ekf' or None, got {estimator!r}")
+    if opt not in OPT_LEVELS:
+        raise InputError(f"opt (the export's optimisation level) must be one of "
+                         f"{', '.join(OPT_LEVELS)}, got {opt!r}")
     dt = real("dt", dt, gt=0, unit="s", what="export")
     loop = loop or "mimo"
     check_loop(loop)
@@ -308,7 +355,9 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
     cflags = [f for st in steps for f in st.get("cflags", ())]
     ldflags = [f for st in steps for f in st.get("ldflags", ())]
     meta = {"specimen": cplant.params.name, "dt": dt, "casadi": ca.__version__,
-            "cflags": cflags, "ldflags": ldflags,
+            "cflags": cflags, "ldflags": ldflags, "opt": opt,
+            "heap": [ln for st in steps for ln in st.get("heap", ())],
+            "libraries": [ln for st in steps for ln in st.get("libraries", ())],
             "limits": {"psi_cmd": (float(lo[0]), float(hi[0]), "rad"),
                        "cd0_cmd": (float(lo[1]), float(hi[1]), "1")}}
     c_src, h_src = _generate(steps)
@@ -335,7 +384,8 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
                   for s in steps}
     res = ExportResult(out, written, [s["name"] for s in steps],
                        {s["name"]: s["work"] for s in steps}, work_bytes=work_bytes,
-                       heap_free=re.search(r"\b(malloc|calloc|realloc)\s*\(", c_src) is None)
+                       heap_free=re.search(r"\b(malloc|calloc|realloc)\s*\(", c_src) is None,
+                       opt=opt)
     if not compile:
         return res
     cc = _find_compiler()
@@ -346,7 +396,7 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
             + f"; the C sources are written in {out}; install gcc (e.g. apt-get install gcc, "
             "or build-essential) or set $CC to a C compiler, then build as README.txt says, "
             "or export with --no-compile")
-    _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags)
+    _build(res, steps, paths, manifest, cc, repeats, [opt, *_CFLAGS, *cflags], ldflags)
     return res
 
 
@@ -357,10 +407,14 @@ def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
     tmp_exe = out / ".harness.tmp"
     su = out / f".{obj.name}.tmp.su"
     try:
-        _run([*cc, *_CFLAGS, *cflags, "-fstack-usage", "-c", f"{export_c.GENERATED}.c", "-o",
+        _run([*cc, *cflags, "-fstack-usage", "-c", f"{export_c.GENERATED}.c", "-o",
               tmp_obj.name], out, "compiling the generated code")
-        _run([*cc, *_CFLAGS, *cflags, export_c.HARNESS, tmp_obj.name, "-o", tmp_exe.name,
-              *ldflags, "-lm"], out, "compiling the harness")
+        link = [*cc, *cflags, export_c.HARNESS, tmp_obj.name, "-o", tmp_exe.name,
+                *ldflags, "-lm"]
+        try:                          # GNU ld: the harness counts the step's heap use
+            _run(link[:-1] + _HEAP_FLAGS + link[-1:], out, "compiling the harness")
+        except ExportCompilerError:
+            _run(link, out, "compiling the harness")
         os.replace(tmp_obj, obj)
         os.replace(tmp_exe, exe)
         built = [obj, exe]
@@ -387,6 +441,10 @@ def _build(res, steps, paths, manifest, cc, repeats, cflags, ldflags):
         if m:
             res.step_time_us[name] = (float(m.group(1)), float(m.group(2)))
             res.failed_calls[name] = int(m.group(3))
+        m = re.search(r"heap: peak (\d+) B, up to (\d+) mallocs per call, (\d+) B not freed",
+                      r.stdout)
+        if m:
+            res.heap[name] = tuple(int(v) for v in m.groups())
         manifest.record([outcsv])
         res.files.append(outcsv)
     res.compiled = True

@@ -44,7 +44,9 @@ def contract_header(steps, meta: dict) -> str:
         The exported step functions (see the module docstring).
     meta : dict
         ``specimen``, ``dt`` (s), ``limits`` (``{name: (lo, hi, unit)}``)
-        and ``casadi`` (version).
+        and ``casadi`` (version); optional ``heap`` and ``libraries``
+        (lines of text: what the generated code allocates, which libraries
+        it must be linked with).
 
     Returns
     -------
@@ -60,10 +62,21 @@ def contract_header(steps, meta: dict) -> str:
            "          casadi_real* w, int mem);   (returns 0 on success)",
            "with arg/res arrays of pointers to the dense inputs/outputs below and",
            "iw/w work arrays of at least F_SZ_IW / F_SZ_W elements (static arrays",
-           "of these sizes suffice; the generated code allocates nothing).  Call",
-           "f_incref() once, mem = f_checkout() once, then f(...) every sample.",
+           "of these sizes suffice).  Call f_incref() once, mem = f_checkout() once,",
+           "then f(...) every sample.",
            "",
-           f"Sample time {dt:g} s ({1.0 / dt:g} Hz); call each step once per sample."]
+           "A call that returns non-zero has FAILED (for the MPC: its QP solver gave",
+           "up): its outputs are undefined; do not apply them, use the fallback (the",
+           "LQR law) for this sample, and cold-start the MPC's warm start next time.",
+           "The same for a step's status output != 0.",
+           ""]
+    if meta.get("heap"):
+        top += ["HEAP: " + meta["heap"][0]] + list(meta["heap"][1:]) + [""]
+    else:
+        top += ["Heap: the generated code calls no malloc/calloc/realloc (0 B).", ""]
+    if meta.get("libraries"):
+        top += ["LINK: " + meta["libraries"][0]] + list(meta["libraries"][1:]) + [""]
+    top += [f"Sample time {dt:g} s ({1.0 / dt:g} Hz); call each step once per sample."]
     body = ["#ifndef SAMARA_CTRL_CONTROLLER_H\n#define SAMARA_CTRL_CONTROLLER_H\n",
             "/*\n" + _c_comment(top) + "\n */\n",
             f'#include "{GENERATED}.h"\n',
@@ -109,6 +122,10 @@ _HARNESS_HEAD = r"""/* Test harness of the exported samara-ctrl steps (generated
  * (default 1) passes over the file the median and p99 are printed as
  *   STEP: N calls, median X us, p99 Y us, F failed
  * (F: calls that returned non-zero; their output row is written as nan).
+ * Built with -DSAMARA_COUNT_HEAP -Wl,--wrap=malloc -Wl,--wrap=free (GNU ld) it
+ * also counts the heap the step itself uses (malloc/free of the generated
+ * code; not allocations inside shared libraries) and prints
+ *   STEP heap: peak P B, up to M mallocs per call, L B not freed
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -116,6 +133,38 @@ _HARNESS_HEAD = r"""/* Test harness of the exported samara-ctrl steps (generated
 #include <string.h>
 #include <time.h>
 #include "samara_ctrl_controller.h"
+
+#ifdef SAMARA_COUNT_HEAP
+void* __real_malloc(size_t n);
+void __real_free(void* p);
+#define HEAP_SLOTS 256
+static int heap_on = 0;
+static size_t heap_cur = 0, heap_peak = 0, heap_calls = 0;
+static void* heap_ptr[HEAP_SLOTS];
+static size_t heap_size[HEAP_SLOTS];
+void* __wrap_malloc(size_t n) {
+  void* p = __real_malloc(n);
+  if (heap_on && p) {
+    heap_calls++;
+    heap_cur += n;
+    if (heap_cur > heap_peak) heap_peak = heap_cur;
+    for (int k = 0; k < HEAP_SLOTS; ++k)
+      if (!heap_ptr[k]) { heap_ptr[k] = p; heap_size[k] = n; break; }
+  }
+  return p;
+}
+void __wrap_free(void* p) {
+  if (heap_on && p)
+    for (int k = 0; k < HEAP_SLOTS; ++k)
+      if (heap_ptr[k] == p) { heap_cur -= heap_size[k]; heap_ptr[k] = NULL; break; }
+  __real_free(p);
+}
+#define HEAP_ON() (heap_on = 1)
+#define HEAP_OFF() (heap_on = 0)
+#else
+#define HEAP_ON() ((void)0)
+#define HEAP_OFF() ((void)0)
+#endif
 
 typedef int (*step_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
 typedef struct {
@@ -168,8 +217,9 @@ int main(int argc, char** argv) {
   casadi_real* res[SAMARA_SZ_RES];
   e->incref();
   int mem = e->checkout();
-  size_t nt = 0;
+  size_t nt = 0, most_mallocs = 0;
   int failed = 0;
+  (void)most_mallocs;
   for (int r = 0; r < repeats; ++r) {
     for (size_t i = 0; i < rows; ++i) {
       const double* x = data + i * n_in_el;
@@ -177,9 +227,17 @@ int main(int argc, char** argv) {
       for (int k = 0; k < e->n_in; ++k) { arg[k] = x; x += e->in_sizes[k]; }
       for (int k = 0; k < e->n_out; ++k) { res[k] = y; y += e->out_sizes[k]; }
       struct timespec t0, t1;
+#ifdef SAMARA_COUNT_HEAP
+      size_t before = heap_calls;
+#endif
+      HEAP_ON();
       clock_gettime(CLOCK_MONOTONIC, &t0);
       int flag = e->f(arg, res, IW, W, mem);
       clock_gettime(CLOCK_MONOTONIC, &t1);
+      HEAP_OFF();
+#ifdef SAMARA_COUNT_HEAP
+      if (heap_calls - before > most_mallocs) most_mallocs = heap_calls - before;
+#endif
       if (flag) failed++;
       flags[i] = flag;
       times[nt++] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
@@ -199,6 +257,10 @@ int main(int argc, char** argv) {
   qsort(times, nt, sizeof(double), cmp_double);
   double med = nt ? times[nt / 2] : 0.0, p99 = nt ? times[(size_t)(0.99 * (nt - 1))] : 0.0;
   printf("%s: %zu calls, median %.3f us, p99 %.3f us, %d failed\n", e->name, nt, med, p99, failed);
+#ifdef SAMARA_COUNT_HEAP
+  printf("%s heap: peak %zu B, up to %zu mallocs per call, %zu B not freed\n", e->name,
+         heap_peak, most_mallocs, heap_cur);
+#endif
   free(data); free(out); free(times); free(flags);
   return 0;
 }
@@ -252,7 +314,8 @@ def readme(steps, meta: dict, files) -> str:
     lines = [f"samara-ctrl exported controller: specimen {meta['specimen']!r}, "
              f"dt = {meta['dt']:g} s ({1.0 / meta['dt']:g} Hz), CasADi {meta['casadi']}.", "",
              "Files:",
-             f"  {GENERATED}.c / .h  the step functions (CasADi code generation; C99, libm only)",
+             f"  {GENERATED}.c / .h  the step functions (CasADi code generation; C99, libm"
+             + (", HPIPM, BLASFEO)" if meta.get("libraries") else " only)"),
              f"  {CONTRACT}  the I/O contract: order and units of every input and output,",
              "      sample rate, actuator limits, work-array sizes (F_SZ_ARG/RES/IW/W)",
              f"  {HARNESS}  test harness: runs one step over a CSV of inputs, times each call",
@@ -279,10 +342,13 @@ def readme(steps, meta: dict, files) -> str:
               "its state (the LQR's integrator z, the MPC's warm start, the EKF's estimate",
               "and covariance) is an input and an output, so the caller keeps it between",
               "samples (z = z_next, w0 = w_next, xhat = xhat_next, P = P_next)."]
-    if lf:
-        lines += ["", "The MPC step calls HPIPM: the flags above point at the libhpipm and",
-                  "libblasfeo of the CasADi installation used for the export; on the flight",
-                  "computer build HPIPM and BLASFEO (github.com/giaf/hpipm, /blasfeo) and link",
-                  "those instead (or export with the qrqp QP solver: plain C)."]
+    lines += ["  (add -DSAMARA_COUNT_HEAP -Wl,--wrap=malloc -Wl,--wrap=free to the harness",
+              "  link with GNU ld to count the step's own heap use: a 'heap:' line)",
+              "", "A call that returns non-zero, or a status output != 0, has failed: use",
+              "the fallback (the LQR) for that sample; the harness counts failed calls."]
+    if meta.get("libraries"):
+        lines += [""] + list(meta["libraries"])
+    if meta.get("heap"):
+        lines += [""] + list(meta["heap"])
     lines.append("")
     return "\n".join(lines)

@@ -51,7 +51,7 @@ def _matrix(name, n, unit):
     return [(f"{name}[{i},{j}]", unit) for j in range(n) for i in range(n)]
 
 
-def mpc_step(cplant, loop: str, dt: float, qpsol: str = "qrqp", *, t_end: float = 1.0) -> dict:
+def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float = 1.0) -> dict:
     """The MPC's compiled RTI step as an exported step (function, contract, recorded inputs).
 
     Parameters
@@ -62,9 +62,10 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "qrqp", *, t_end: float 
         The loop.
     dt : float
         Sample time (s).
-    qpsol : {"hpipm", "qrqp"}
-        The QP solver inside the step (HPIPM links ``libhpipm``/``libblasfeo``;
-        qrqp is plain generated C).
+    qpsol : {"hpipm", "qrqp"}, optional
+        The QP solver inside the step (default HPIPM, the Python step's: links
+        ``libhpipm``/``libblasfeo`` and allocates its workspace with
+        ``malloc`` in every call; qrqp is plain generated C without heap).
     t_end : float
         Length of the heave-step run whose step inputs are the sample inputs (s).
 
@@ -107,16 +108,32 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "qrqp", *, t_end: float 
              f"{qpsol}.", "Warm start: w0, lam_x0, lam_g0 = the previous call's w_next,",
              "lam_x_next, lam_g_next; cold start w0 = a0 held along the horizon, zero",
              "multipliers.  x_ref, u_ref, P: the target of the reference and its terminal",
-             "weight (from the Python MPC's target table; constant for a constant reference)."]
-    if qpsol == "hpipm":
-        notes += ["Links against HPIPM and BLASFEO (libhpipm, libblasfeo: CasADi's package",
-                  "folder, or github.com/giaf/hpipm + blasfeo); see README.txt."]
+             "weight (from the Python MPC's target table; constant for a constant reference).",
+             "FAILED CALL: a non-zero return (the QP solver gave up) or status != 0 means:",
+             "discard every output, apply the fallback (the LQR law) this sample, and",
+             "cold-start the next call (w0 = a0 held, zero multipliers)."]
+    if qpsol == "qrqp":
+        notes += ["qrqp's generated C returns an error on about 0.5 % of the recorded inputs",
+                  "(5 of 1,000 here) where CasADi's Python qrqp returns its last iterate: those",
+                  "samples take the fallback."]
     st = _generic_step(fn, f"MPC RTI step (loop {loop}) of {cplant.params.name!r}", labels,
                        record_mpc_inputs(ctrl, t_end=t_end), notes)
     if qpsol == "hpipm":
         flags = hpipm_flags().split()
         st["cflags"] = [f for f in flags if f.startswith("-I")]
         st["ldflags"] = [f for f in flags if not f.startswith("-I")]
+        st["libraries"] = [
+            "samara_mpc_step calls HPIPM (d_ocp_qp_ipm_*) and BLASFEO: link libhpipm and",
+            "libblasfeo (here those of CasADi's package folder, -lhpipm -lblasfeo, see",
+            "README.txt).  For a flight computer build HPIPM and BLASFEO from source for",
+            "the target (github.com/giaf/hpipm, github.com/giaf/blasfeo; BLASFEO's",
+            "TARGET matching the CPU, e.g. GENERIC or ARMV7A_ARM_CORTEX_A7) and link",
+            "those; the headers are CasADi's include/hpipm_*.h, blasfeo_*.h."]
+        st["heap"] = [
+            "samara_mpc_step calls malloc and free in EVERY call (CasADi's HPIPM",
+            "interface allocates HPIPM's workspace, 5 blocks, and frees it before it",
+            "returns; the harness's 'heap:' line gives the peak bytes).  The target",
+            "needs a heap of at least that size and a malloc safe at the control rate."]
     return st
 
 

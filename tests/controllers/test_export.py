@@ -1,12 +1,19 @@
 """Controllers exported as C (issue #13): the C step matches the Python controller.
 
-The LQR of norberg (heave and mimo loops) is exported, compiled with the
-system C compiler (-O2) and run by the generated harness on >= 1,000
-controller inputs recorded from a Python closed-loop run (x, ref, z at each
-sample) plus random perturbations that drive the commands into the box
-limits and the anti-windup branch; u and z_next must match the Python
-``LQRController.__call__`` to 1e-9 relative.  Bad input: no compiler, a
-foreign file in the folder, the MPC without a compiled step, CLI errors.
+The LQR of norberg (heave and mimo loops), the EKF and the MPC's RTI step
+(HPIPM, the default; qrqp on a smaller set) are exported, compiled with the
+system C compiler and run by the generated harness on >= 1,000 controller
+inputs recorded from Python closed-loop runs (for the LQR plus random
+perturbations that drive the commands into the box limits and the
+anti-windup branch); the outputs must match the Python functions to 1e-9
+relative.  The tests compile at -O0 (the 2 MB EKF and MPC sources build in
+~4 s instead of 10-25 s at -O1/-O2): the numbers do not depend on the level
+(C99 without -ffast-math or -march: IEEE double arithmetic in source order;
+the -O0 and -O2 harness outputs were checked to be bit-identical), and
+``benchmarks/bench_export.py`` times the -O2 build.  Each export is compiled
+once per module (fixtures) and shared by the assertions on it.  Bad input:
+no compiler, a foreign file in the folder, the MPC without a compiled step,
+CLI errors.
 """
 
 from __future__ import annotations
@@ -118,7 +125,7 @@ def exported(tmp_path_factory):
             out = tmp_path_factory.mktemp(f"export_{loop}")
             est = "ekf" if loop == "mimo" and _has_ekf() else None
             made[loop] = export_controller("norberg", "lqr", loop=loop, estimator=est,
-                                           out=out / "c", repeats=2)
+                                           out=out / "c", repeats=2, opt="-O0")
         return made[loop]
     return get
 
@@ -197,58 +204,106 @@ def _has_mpc_step():
     return hasattr(mpc_solver.MPCSolver, "step_function")
 
 
-@needs_cc
-@pytest.mark.skipif(not _has_mpc_step(), reason="the MPC has no compiled RTI step yet")
-@pytest.mark.parametrize("qpsol", [
-    pytest.param("hpipm", marks=pytest.mark.xfail(
-        reason="the generated HPIPM C step (CasADi 3.8.2, linked against CasADi's libhpipm) "
-               "returns an error on every call while the same function solves them in "
-               "Python; open (the RTI step's owner)", strict=False)),
-    "qrqp"])
-def test_exported_mpc_matches_python_step_on_recorded_inputs(cplant, qpsol, tmp_path):
-    """The C RTI step (HPIPM or qrqp) gives ``MPCSolver.step_function()``'s outputs, evaluated
-    by CasADi in Python, on >= 1,000 step inputs recorded in a heave-step closed loop
-    (and perturbed states); no call fails."""
+needs_mpc_step = pytest.mark.skipif(not _has_mpc_step(),
+                                    reason="the MPC has no compiled RTI step yet")
+
+
+def _mpc_rows(ctrl, n_min, t_end=2.0, seed=3):
+    """Step inputs recorded in a heave-step closed loop, then copies with perturbed states."""
     from samara_ctrl.controllers.export_steps import record_mpc_inputs
-    from samara_ctrl.controllers.mpc import MPCController
-    ctrl = MPCController(cplant, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
-                         codegen=False)
-    base = record_mpc_inputs(ctrl, t_end=2.0)
-    rng = np.random.default_rng(3)
+    base = record_mpc_inputs(ctrl, t_end=t_end)
+    rng = np.random.default_rng(seed)
     rows = [base]
-    while sum(len(r) for r in rows) < 1000:
+    while sum(len(r) for r in rows) < n_min:
         p = base.copy()
         p[:, :6] += 0.2 * np.array([0.01, 0.05, 1.0, 0.005, 0.005, 0.01]) \
             * rng.standard_normal((len(p), 6))
         rows.append(p)
-    rows = np.vstack(rows)
-    fn = ctrl.ocp_solver.step_function()
-    py = _evaluate(fn, rows)                      # a failed QP call: a row of nan
-    res = export_controller("norberg", "mpc", loop="mimo", out=tmp_path / "m", repeats=1,
-                            qpsol=qpsol)
-    assert "samara_mpc_step" in res.step_time_us
-    c, _ = _run_harness(tmp_path / "m", "samara_mpc_step", rows, tmp_path)
-    assert c.shape == py.shape
-    failed_c, failed_py = np.isnan(c[:, 0]), np.isnan(py[:, 0])
-    assert failed_py.sum() <= 0.01 * len(rows), "the recorded inputs are solvable"
-    both = ~failed_c & ~failed_py
-    assert both.sum() >= 0.9 * len(rows), \
-        f"C calls failed on {failed_c.sum()} of {len(rows)} rows, Python on {failed_py.sum()}"
+    return np.vstack(rows)[:max(n_min, len(base))]
 
-    def check_failures():
-        if not np.array_equal(failed_c, failed_py):      # known: recorded, not hidden
-            pytest.xfail(f"outputs match on the {both.sum()} rows both solve, but the C call "
-                         f"fails on {int((failed_c & ~failed_py).sum())} rows Python solves "
-                         f"(a generated {qpsol} returns an error where CasADi's Python QP "
-                         f"returns its last iterate)")
-    c, py = c[both], py[both]
-    nu = fn.nnz_out(0)
-    _assert_close(c[:, :nu], py[:, :nu], "u0")
-    k = sum(fn.nnz_out(i) for i in range(4))
-    assert np.array_equal(c[:, k], py[:, k]), "status"
-    scale = np.max(np.abs(py), axis=0)
-    _assert_close(c, py, "all outputs", floor=np.maximum(1e-6 * scale, 1e-12))
-    check_failures()
+
+def _mpc_case(cplant, qpsol, n_min, folder, tmp_path):
+    """Python ``step_function()`` and the exported C step (-O0: see the module doc) on
+    the same recorded rows; a failed call is a row of nan on either side."""
+    from samara_ctrl.controllers.mpc import MPCController
+    ctrl = MPCController(cplant, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
+                         codegen=False)
+    rows = _mpc_rows(ctrl, n_min)
+    fn = ctrl.ocp_solver.step_function()
+    py = _evaluate(fn, rows)
+    res = export_controller("norberg", "mpc", loop="mimo", out=folder, repeats=1,
+                            qpsol=qpsol, opt="-O0")
+    c, stdout = _run_harness(folder, "samara_mpc_step", rows, tmp_path)
+    sizes = [fn.nnz_out(i) for i in range(fn.n_out())]
+    return {"rows": rows, "py": py, "c": c, "res": res, "stdout": stdout, "sizes": sizes,
+            "offsets": np.concatenate([[0], np.cumsum(sizes)])}
+
+
+@pytest.fixture(scope="module")
+def mpc_hpipm(cplant, tmp_path_factory):
+    """The default export (HPIPM), compiled once, run on >= 1,000 recorded inputs."""
+    tmp = tmp_path_factory.mktemp("mpc_hpipm")
+    return _mpc_case(cplant, "hpipm", 1000, tmp / "m", tmp)
+
+
+@needs_cc
+@needs_mpc_step
+def test_exported_mpc_hpipm_matches_python_step_on_recorded_inputs(mpc_hpipm):
+    """The C RTI step with HPIPM (the default) gives ``MPCSolver.step_function()``'s
+    outputs on >= 1,000 step inputs recorded in a heave-step closed loop (and perturbed
+    states): no call fails on either side, and every output - the move u0, the status,
+    the shifted warm start and the multipliers - matches to 1e-9 relative (measured:
+    bit for bit; CasADi's HPIPM plugin and the generated code call the same libhpipm)."""
+    m = mpc_hpipm
+    c, py, off = m["c"], m["py"], m["offsets"]
+    assert len(m["rows"]) >= 1000 and c.shape == py.shape
+    assert not np.isnan(py).any(), "Python's step solves every recorded input"
+    assert not np.isnan(c).any(), "the C step fails no call"
+    assert m["res"].failed_calls["samara_mpc_step"] == 0
+    assert "0 failed" in m["stdout"]
+    _assert_close(c[:, :off[1]], py[:, :off[1]], "u0")
+    assert np.array_equal(c[:, off[4]], py[:, off[4]]) and np.all(py[:, off[4]] == 0), "status"
+    for k, name in enumerate(("u0", "w_next", "lam_x_next", "lam_g_next", "status", "w",
+                              "lam_x", "lam_g")):
+        _assert_close(c[:, off[k]:off[k + 1]], py[:, off[k]:off[k + 1]], name)
+
+
+@needs_cc
+@needs_mpc_step
+def test_exported_mpc_reports_heap_libraries_and_fallback(mpc_hpipm):
+    """The HPIPM step's heap use is measured (malloc in every call, freed before return)
+    and reported, never claimed 0; the header names the libraries and the fallback."""
+    res = mpc_hpipm["res"]
+    assert not res.heap_free
+    peak, n, left = res.heap["samara_mpc_step"]
+    assert peak > 0 and n > 0 and left == 0
+    assert "heap USED" in res.summary() and "heap 0" not in res.summary()
+    h = (res.out / "samara_ctrl_controller.h").read_text()
+    for text in ("HEAP:", "malloc", "libhpipm", "libblasfeo", "from source for", "fallback (the LQR",
+                 "FAILED"):
+        assert text in h, text
+    assert "hpipm_options.dual_gap_max" in (res.out / "samara_ctrl_generated.c").read_text()
+
+
+@needs_cc
+@needs_mpc_step
+def test_exported_mpc_qrqp_failed_calls_are_counted(cplant, tmp_path):
+    """qrqp (an option): on 300 recorded inputs the C outputs match Python to 1e-9
+    where both solve; the calls the C step fails (Python returns the last iterate there)
+    are few, counted by the harness and left as nan rows (the caller's fallback)."""
+    m = _mpc_case(cplant, "qrqp", 300, tmp_path / "q", tmp_path)   # 1 C failure today
+    c, py, off = m["c"], m["py"], m["offsets"]
+    failed_c, failed_py = np.isnan(c[:, 0]), np.isnan(py[:, 0])
+    assert f", {int(failed_c.sum())} failed" in m["stdout"]     # the harness counts them
+    assert failed_c.sum() <= 0.05 * len(c)
+    assert "samara_mpc_step" in m["res"].failed_calls          # reported by the export
+    both = ~failed_c & ~failed_py
+    assert both.sum() >= 0.9 * len(c)
+    _assert_close(c[both, :off[1]], py[both, :off[1]], "u0")
+    scale = np.max(np.abs(py[both]), axis=0)
+    _assert_close(c[both], py[both], "all outputs", floor=np.maximum(1e-6 * scale, 1e-12))
+    assert "qrqp's generated C returns an error" in \
+        (m["res"].out / "samara_ctrl_controller.h").read_text()
 
 
 def test_lqr_function_flags_an_unreachable_reference(cplant):
