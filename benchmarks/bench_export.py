@@ -1,22 +1,31 @@
-"""Exported controllers (issue #13): code size, stack/heap and the C step time; prints
-measured figures, asserts nothing.
+"""Exported controllers (issue #13): code size, static work, stack, heap, C step time and
+failed calls per exported step, beside the Python step; prints measured figures, asserts
+nothing.
 
 For Norberg's samara at 50 Hz, ``export_controller`` writes and compiles (system C
-compiler, -O2) the LQR law (heave and mimo loops), the EKF step (default sensors) and the
-compiled RTI MPC step (mimo, N = 20, qrqp or HPIPM; when ``MPCSolver.step_function`` exists), then
-the generated harness times every C call on the sample inputs (recorded in a Python
-closed-loop run for the MPC and the EKF, the trim perturbed for the LQR) with
-``clock_gettime``: median and p99 over all calls.  Beside each C time the same step in
-Python (CasADi's virtual machine, ``Function.__call__``) on the same inputs.
+compiler, -O2) the LQR law (heave and mimo loops), the EKF step (default sensors; its
+code size is the mimo export's with the EKF minus the one without) and the compiled RTI
+MPC step (mimo, N = 20) with HPIPM (the default) and with qrqp.  The generated harness
+times every C call with ``clock_gettime`` (median and p99 over all calls) and counts the
+step's own heap use (``-Wl,--wrap=malloc``) and the calls that returned non-zero: on the
+export's sample inputs for the LQR and the EKF, on 1,000 recorded MPC inputs (a
+heave-step closed loop, then perturbed states, as in the tests) for the MPC.  Beside
+each C time the same function in Python (CasADi's virtual machine,
+``Function.__call__``) on the same inputs, and for the MPC also the Python
+``"rti-compiled"`` step (-O1 -march=native, called through ``BufferedCall``).  For the
+MPC the linearisation part of the step (gradient, constraints, their Jacobian and the
+Gauss-Newton Hessian at the warm start) is also built alone at -O2 and timed, so the
+rest of the C step is the QP (HPIPM or qrqp, with CasADi's setup and malloc around it).
 
 Targets: EKF step <= 50 us in C; exported MPC step <= 0.5 ms median.  The machine is
 shared (``uptime`` before and after): read the p99 with that in mind.
 
-Run:  python benchmarks/bench_export.py  [--repeats N] [--no-mpc] [--qpsol qrqp|hpipm]
+Run:  python benchmarks/bench_export.py  [--repeats N] [--no-mpc]
 """
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -36,107 +45,204 @@ def _uptime():
         return "uptime unavailable"
 
 
+def _args(fn, r):
+    out, k = [], 0
+    for i in range(fn.n_in()):
+        m = fn.nnz_in(i)
+        out.append(np.asarray(r[k:k + m]).reshape(fn.size_in(i), order="F"))
+        k += m
+    return out
+
+
 def _python_time(fn, rows, n=200):
-    """Median and p99 (us) of ``fn`` called by CasADi in Python on up to ``n`` rows."""
-    sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
+    """Median (us) of ``fn`` (a CasADi function or a BufferedCall) on up to ``n`` rows."""
+    base = getattr(fn, "fn", fn)
     ts = []
     for r in rows[:n]:
-        args, k = [], 0
-        for i, m in enumerate(sizes):
-            args.append(np.asarray(r[k:k + m]).reshape(fn.size_in(i), order="F"))
-            k += m
+        a = _args(base, r)
         t0 = time.perf_counter()
         try:
-            fn(*args)
+            fn(*a)
         except RuntimeError:
             pass
         ts.append((time.perf_counter() - t0) * 1e6)
-    return float(np.median(ts)), float(np.percentile(ts, 99))
+    return float(np.median(ts))
 
 
-def _report(label, res, python_fns):
-    print(f"\n== {label}: {res.out}")
+def _harness(folder, rows, repeats):
+    """The harness on ``rows``: (median, p99, failed) of samara_mpc_step."""
+    inp, outp = Path(folder, "bench_in.csv"), Path(folder, "bench_out.csv")
+    np.savetxt(inp, rows, delimiter=",", fmt="%.17g")
+    r = subprocess.run([str(Path(folder, "harness")), "samara_mpc_step", str(inp), str(outp),
+                        str(repeats)], capture_output=True, text=True, check=True,
+                       timeout=600)
+    m = re.search(r"median ([0-9.]+) us, p99 ([0-9.]+) us, (\d+) failed", r.stdout)
+    return float(m.group(1)), float(m.group(2)), int(m.group(3))
+
+
+def _mpc_rows(ctrl, n_min=1000, seed=3):
+    from samara_ctrl.controllers.export_steps import record_mpc_inputs
+    base = record_mpc_inputs(ctrl, t_end=2.0)
+    rng = np.random.default_rng(seed)
+    rows = [base]
+    while sum(len(r) for r in rows) < n_min:
+        p = base.copy()
+        p[:, :6] += 0.2 * np.array([0.01, 0.05, 1.0, 0.005, 0.005, 0.01]) \
+            * rng.standard_normal((len(p), 6))
+        rows.append(p)
+    return np.vstack(rows)[:n_min]
+
+
+def _linearisation_us(solver, tmp, n=300):
+    """Median (us) of the step's linearisation part alone, generated C at -O2."""
+    import casadi as ca
+    from samara_ctrl.controllers import codegen
+    from samara_ctrl.controllers.rti import BufferedCall, stage_linearisation
+    lin = stage_linearisation(lambda fm: solver._transcribe(fm, 1.0)[0], solver.F, solver.N)
+    hess = solver._gn_hessian(solver.F.map(solver.N, "serial"), 1.0)
+    w, p = ca.MX.sym("w", lin.size1_in(0)), ca.MX.sym("p", lin.size1_in(1))
+    f = ca.Function("bench_lin", [w, p], [ca.densify(o) for o in (*lin(w, p), hess(w, p))])
+    src = Path(tmp, "bench_lin.c")
+    src.write_text(codegen.generate_source([f], "bench_lin"))
+    lib = Path(tmp, "bench_lin.so")
+    subprocess.run([os.environ.get("CC") or "gcc", "-O2", "-std=c99", "-fPIC", "-shared",
+                    str(src), "-o", str(lib)], check=True)
+    call = BufferedCall(ca.external("bench_lin", str(lib)))
+    rng = np.random.default_rng(0)
+    w0 = np.zeros(f.size1_in(0)) + 0.01 * rng.standard_normal(f.size1_in(0))
+    p0 = np.zeros(f.size1_in(1))
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        call(w0, p0)
+        ts.append((time.perf_counter() - t0) * 1e6)
+    return float(np.median(ts))
+
+
+def _row(table, label, res, step, py_us, extra_py=None, code=None, timing=None):
     c = res.code_size
-    if c:
-        print(f"  code size: text {c['text']} B, data {c['data']} B, bss {c['bss']} B "
-              f"(object file {c['object_bytes']} B)")
-    for s in res.steps:
-        w = res.work[s]
-        print(f"  {s}:")
-        print(f"    work  sz_arg={w[0]} sz_res={w[1]} sz_iw={w[2]} sz_w={w[3]} -> "
-              f"{res.work_bytes[s]} B static arrays; "
-              + ("heap 0 B (no malloc in the generated code)" if res.heap_free
-                 else "the generated code calls malloc"))
-        if s in res.stack_bytes:
-            print(f"    stack {res.stack_bytes[s]} B (gcc -fstack-usage, deepest generated "
-                  f"call chain)")
-        if s in res.step_time_us:
-            med, p99 = res.step_time_us[s]
-            print(f"    C step      median {med:9.2f} us   p99 {p99:9.2f} us"
-                  + (f"   ({res.failed_calls[s]} calls FAILED)" if res.failed_calls.get(s) else ""))
-        if s in python_fns:
-            med, p99 = python_fns[s]
-            print(f"    Python (VM) median {med:9.2f} us   p99 {p99:9.2f} us")
+    text = code if code is not None else (c.get("text") if c else None)
+    med, p99 = res.step_time_us.get(step, (float("nan"), float("nan")))
+    failed = res.failed_calls.get(step, 0)
+    if timing is not None:
+        med, p99, failed = timing
+    heap = res.heap.get(step)
+    table.append((label, text, res.work_bytes[step], res.stack_bytes.get(step),
+                  "0" if heap and heap[0] == 0 else (f"{heap[0]} ({heap[1]} malloc)" if heap
+                                                      else "?"),
+                  med, p99, failed, py_us, extra_py))
+
+
+def _print_table(table):
+    head = ("step", "code B", "static B", "stack B", "heap B/call", "C med us", "C p99 us",
+            "failed", "Py VM us", "Py comp us")
+    fmt = "{:<16} {:>9} {:>9} {:>8} {:>17} {:>9} {:>9} {:>10} {:>9} {:>10}"
+    print(fmt.format(*head))
+    for r in table:
+        cells = [r[0], r[1] if r[1] is not None else "?", r[2],
+                 r[3] if r[3] is not None else "?", r[4], f"{r[5]:.1f}", f"{r[6]:.1f}",
+                 r[7], f"{r[8]:.1f}", "-" if r[9] is None else f"{r[9]:.1f}"]
+        print(fmt.format(*[str(v) for v in cells]))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=20, help="harness passes over the inputs")
-    ap.add_argument("--no-mpc", action="store_true", help="skip the MPC step")
-    ap.add_argument("--qpsol", default="qrqp", choices=["qrqp", "hpipm"])
+    ap.add_argument("--repeats", type=int, default=20, help="harness passes (LQR, EKF)")
+    ap.add_argument("--mpc-repeats", type=int, default=3,
+                    help="harness passes over the 1,000 MPC inputs")
+    ap.add_argument("--no-mpc", action="store_true", help="skip the MPC steps")
     args = ap.parse_args(argv)
     import casadi as ca
     from samara_ctrl.controllers import controlled_plant, design_lqr
-    from samara_ctrl.controllers import export_steps
     from samara_ctrl.controllers.export import export_controller, lqr_step_function
     from samara_ctrl.controllers.export import scenario_references
     print(f"uptime before: {_uptime()}")
     print(f"CasADi {ca.__version__}, CC={os.environ.get('CC') or 'gcc'}, -O2, {os.cpu_count()} "
           f"CPUs")
     cp = controlled_plant("norberg")
+    table, notes = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for loop in ("heave", "mimo"):
-            has_ekf = loop == "mimo" and _has("samara_ctrl.estimation.ekf")
+        text = {}
+        for loop, est in (("heave", None), ("mimo", None), ("mimo", "ekf")):
+            if est and not _has("samara_ctrl.estimation.ekf"):
+                notes.append("no samara_ctrl.estimation.ekf: EKF skipped")
+                continue
+            out = Path(tmp, f"{loop}_{est}")
             t0 = time.perf_counter()
-            res = export_controller("norberg", "lqr", loop=loop, estimator="ekf" if has_ekf
-                                    else None, out=Path(tmp, loop), repeats=args.repeats)
-            wall = time.perf_counter() - t0
-            ctrl = design_lqr(cp, loop)
-            rows = np.loadtxt(Path(tmp, loop, "samara_lqr_step_inputs.csv"), delimiter=",",
-                              skiprows=1)
-            py = {"samara_lqr_step": _python_time(
-                lqr_step_function(ctrl, scenario_references(cp, ctrl)), rows)}
-            if has_ekf:
+            res = export_controller("norberg", "lqr", loop=loop, estimator=est, out=out,
+                                    repeats=args.repeats)
+            notes.append(f"LQR {loop}{' + EKF' if est else ''}: export {time.perf_counter() - t0:.1f} s")
+            text[(loop, est)] = res.code_size.get("text")
+            if est is None:
+                ctrl = design_lqr(cp, loop)
+                rows = np.loadtxt(out / "samara_lqr_step_inputs.csv", delimiter=",",
+                                  skiprows=1)
+                py = _python_time(lqr_step_function(ctrl, scenario_references(cp, ctrl)), rows)
+                _row(table, f"LQR {loop}", res, "samara_lqr_step", py)
+            else:
                 from samara_ctrl.estimation.ekf import EKF
-                erows = np.loadtxt(Path(tmp, loop, "samara_ekf_step_inputs.csv"),
-                                   delimiter=",", skiprows=1)
-                py["samara_ekf_step"] = _python_time(EKF(cp, None, 0.02).function, erows)
-            _report(f"LQR {loop}" + (" + EKF" if has_ekf else "") + f" (export {wall:.1f} s)",
-                    res, py)
+                erows = np.loadtxt(out / "samara_ekf_step_inputs.csv", delimiter=",",
+                                   skiprows=1)
+                py = _python_time(EKF(cp, None, 0.02).function, erows)
+                code = (text[(loop, est)] - text[(loop, None)]
+                        if text[(loop, est)] and text[(loop, None)] else None)
+                _row(table, "EKF", res, "samara_ekf_step", py, code=code)
         if not args.no_mpc:
             from samara_ctrl.controllers import mpc_solver
             if not hasattr(mpc_solver.MPCSolver, "step_function"):
-                print("\n== MPC: no MPCSolver.step_function (the compiled RTI solver) here")
+                notes.append("MPC: no MPCSolver.step_function (the compiled RTI solver) here")
             else:
-                t0 = time.perf_counter()
-                try:
-                    res = export_controller("norberg", "mpc", loop="mimo", out=Path(tmp, "mpc"),
-                                            qpsol=args.qpsol, repeats=args.repeats)
-                except Exception as exc:      # noqa: BLE001 - a benchmark reports and goes on
-                    print(f"\n== MPC export failed: {type(exc).__name__}: {exc}")
-                else:
-                    wall = time.perf_counter() - t0
-                    from samara_ctrl.controllers.mpc import MPCController
-                    ctrl = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled",
-                                         qpsol=args.qpsol, codegen=False)
-                    rows = np.loadtxt(Path(tmp, "mpc", "samara_mpc_step_inputs.csv"),
-                                      delimiter=",", skiprows=1, ndmin=2)
-                    py = {"samara_mpc_step": _python_time(ctrl.ocp_solver.step_function(),
-                                                          rows)}
-                    _report(f"MPC mimo N=20 {args.qpsol} (export {wall:.1f} s)", res, py)
-        del export_steps
+                _bench_mpc(cp, tmp, args, table, notes)
+    for r in table:
+        if r[0] == "EKF":
+            notes.append(f"target EKF C median <= 50 us: {'MET' if r[5] <= 50 else 'MISSED'} "
+                         f"({r[5]:.1f} us)")
+    print()
+    _print_table(table)
+    print("\ncode B: text of the object (EKF: the mimo object with it minus without)\n"
+          "static B: CasADi's work arrays (8 sz_w + 8 sz_iw + 8 (sz_arg + sz_res))\n"
+          "stack B: gcc -fstack-usage, deepest generated call chain (libhpipm/libblasfeo "
+          "frames not counted)\n"
+          "heap: peak bytes the step's own code mallocs per call (freed before it returns)\n"
+          "failed: calls returning non-zero (MPC: of 1,000 recorded inputs; LQR/EKF: of the "
+          "export's samples)\n"
+          "Py VM: Function.__call__ in CasADi's virtual machine; Py comp: the Python "
+          "rti-compiled step (-O1 -march=native, BufferedCall)")
+    for n in notes:
+        print("  " + n)
     print(f"\nuptime after: {_uptime()}")
     print("targets: EKF step <= 50 us in C; exported MPC step <= 0.5 ms median")
+
+
+def _bench_mpc(cp, tmp, args, table, notes):
+    from samara_ctrl.controllers.export import export_controller
+    from samara_ctrl.controllers.mpc import MPCController
+    for qpsol in ("hpipm", "qrqp"):
+        out = Path(tmp, f"mpc_{qpsol}")
+        t0 = time.perf_counter()
+        try:
+            res = export_controller("norberg", "mpc", loop="mimo", out=out, qpsol=qpsol,
+                                    repeats=1)
+        except Exception as exc:      # noqa: BLE001 - a benchmark reports and goes on
+            notes.append(f"MPC {qpsol} export failed: {type(exc).__name__}: {exc}")
+            continue
+        notes.append(f"MPC {qpsol}: export {time.perf_counter() - t0:.1f} s")
+        vm = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
+                           codegen=False)
+        rows = _mpc_rows(vm)       # its own warm starts: qrqp warm-started with HPIPM's
+        timing = _harness(out, rows, args.mpc_repeats)   # multipliers takes ~0.2 s a call
+        py = _python_time(vm.ocp_solver.step_function(), rows)
+        comp = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol)
+        py_c = _python_time(comp.ocp_solver._step, rows) if comp.ocp_solver.compiled else None
+        _row(table, f"MPC {qpsol}", res, "samara_mpc_step", py, extra_py=py_c, timing=timing)
+        if qpsol == "hpipm":
+            lin = _linearisation_us(vm.ocp_solver, tmp)
+            notes.append(f"MPC hpipm: of the {timing[0]:.0f} us C median the linearisation "
+                         f"part alone takes {lin:.0f} us (-O2, timed through Python: ~5 us "
+                         f"call overhead), the rest ({timing[0] - lin:.0f} us) is the QP: "
+                         f"CasADi's HPIPM setup, 5 mallocs and HPIPM's iterations")
+            verdict = "MET" if timing[0] <= 500 else "MISSED"
+            notes.append(f"target MPC C median <= 500 us: {verdict} ({timing[0]:.0f} us)")
 
 
 def _has(module):

@@ -337,14 +337,14 @@ def readme(steps, meta: dict, files) -> str:
               f"  cc -O2 -std=c99 {cf + ' ' if cf else ''}-c {GENERATED}.c -o {GENERATED}.o",
               f"  cc -O2 -std=c99 {cf + ' ' if cf else ''}{HARNESS} {GENERATED}.o -o harness "
               f"{lf + ' ' if lf else ''}-lm",
-              f"  ./harness {first} {first}_inputs.csv {first}_outputs.csv 20", "",
+              f"  ./harness {first} {first}_inputs.csv {first}_outputs.csv 20",
+              "  (add -DSAMARA_COUNT_HEAP -Wl,--wrap=malloc -Wl,--wrap=free to the harness",
+              "  line, GNU ld, to count the step's own heap use: a 'heap:' line)", "",
               "The harness prints the median and p99 time of one call.  Every step is pure:",
               "its state (the LQR's integrator z, the MPC's warm start, the EKF's estimate",
               "and covariance) is an input and an output, so the caller keeps it between",
               "samples (z = z_next, w0 = w_next, xhat = xhat_next, P = P_next)."]
-    lines += ["  (add -DSAMARA_COUNT_HEAP -Wl,--wrap=malloc -Wl,--wrap=free to the harness",
-              "  link with GNU ld to count the step's own heap use: a 'heap:' line)",
-              "", "A call that returns non-zero, or a status output != 0, has failed: use",
+    lines += ["", "A call that returns non-zero, or a status output != 0, has failed: use",
               "the fallback (the LQR) for that sample; the harness counts failed calls."]
     if meta.get("libraries"):
         lines += [""] + list(meta["libraries"])

@@ -115,7 +115,9 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
     if qpsol == "qrqp":
         notes += ["qrqp's generated C returns an error on about 0.5 % of the recorded inputs",
                   "(5 of 1,000 here) where CasADi's Python qrqp returns its last iterate: those",
-                  "samples take the fallback."]
+                  "samples take the fallback.  Warm-start it only with its own previous",
+                  "outputs: started from HPIPM's interior-point multipliers it needs ~0.2 s",
+                  "a call (measured)."]
     st = _generic_step(fn, f"MPC RTI step (loop {loop}) of {cplant.params.name!r}", labels,
                        record_mpc_inputs(ctrl, t_end=t_end), notes)
     if qpsol == "hpipm":
@@ -124,8 +126,8 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
         st["ldflags"] = [f for f in flags if not f.startswith("-I")]
         st["libraries"] = [
             "samara_mpc_step calls HPIPM (d_ocp_qp_ipm_*) and BLASFEO: link libhpipm and",
-            "libblasfeo (here those of CasADi's package folder, -lhpipm -lblasfeo, see",
-            "README.txt).  For a flight computer build HPIPM and BLASFEO from source for",
+            "libblasfeo (here those of CasADi's package folder: -lhpipm -lblasfeo, the",
+            "build lines of README.txt).  For a flight computer build HPIPM and BLASFEO from source for",
             "the target (github.com/giaf/hpipm, github.com/giaf/blasfeo; BLASFEO's",
             "TARGET matching the CPU, e.g. GENERIC or ARMV7A_ARM_CORTEX_A7) and link",
             "those; the headers are CasADi's include/hpipm_*.h, blasfeo_*.h."]
