@@ -70,14 +70,14 @@ def _python_time(fn, rows, n=200):
 
 
 def _harness(folder, rows, repeats):
-    """The harness on ``rows``: (median, p99, failed) of samara_mpc_step."""
+    """The harness on ``rows``: (median, p99, failed rows per pass) of samara_mpc_step."""
     inp, outp = Path(folder, "bench_in.csv"), Path(folder, "bench_out.csv")
     np.savetxt(inp, rows, delimiter=",", fmt="%.17g")
     r = subprocess.run([str(Path(folder, "harness")), "samara_mpc_step", str(inp), str(outp),
                         str(repeats)], capture_output=True, text=True, check=True,
                        timeout=600)
     m = re.search(r"median ([0-9.]+) us, p99 ([0-9.]+) us, (\d+) failed", r.stdout)
-    return float(m.group(1)), float(m.group(2)), int(m.group(3))
+    return float(m.group(1)), float(m.group(2)), int(m.group(3)) // max(int(repeats), 1)
 
 
 def _mpc_rows(ctrl, n_min=1000, seed=3):
