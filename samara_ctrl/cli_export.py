@@ -59,9 +59,10 @@ def add_parser(sub) -> None:
                     metavar="THETA_DEG,V0",
                     help="an LQR reference whose Python target is stored in the C step "
                          "(repeatable; default the heave- and pitch-step targets)")
-    sp.add_argument("--qpsol", choices=["qrqp", "hpipm"], default="qrqp",
-                    help="QP solver of the exported MPC step (default qrqp, plain C; hpipm "
-                         "links libhpipm/libblasfeo)")
+    sp.add_argument("--qpsol", choices=["qrqp", "hpipm"], default="hpipm",
+                    help="QP solver of the exported MPC step (default hpipm, the Python "
+                         "step's: links libhpipm/libblasfeo; qrqp is plain C but fails a few "
+                         "calls Python solves)")
     sp.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sp.add_argument("--force", action="store_true",
                     help="replace files in DIR that an earlier export did not write")

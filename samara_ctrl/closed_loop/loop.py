@@ -18,6 +18,7 @@ states and inputs, plus the controller's solve times and fallbacks.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -203,34 +204,42 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         controller.reset()
     ts, us, rs, times = [], [], [], []
     t_fine, x_fine, u_fine = [0.0], [x.copy()], []
-    t_wall = time.perf_counter()
-    for k in range(n):
-        t = k * dt
-        ref = np.asarray(reference(t), dtype=float)
-        t0 = time.perf_counter()
-        xc = x.copy() if fb is None else fb.estimate(t, xz, float(gust(t)))
-        u = np.asarray(controller(t, xc, ref), dtype=float).ravel()
-        times.append(time.perf_counter() - t0)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise SolverError(f"controller {getattr(controller, 'name', controller)!r} returned "
-                               f"{u!r} at t={t:.3f} s; expected 2 finite commands (psi_cmd, cd0_cmd)")
-        w0, w1 = float(gust(t)), float(gust(t + dt))
-        if fb is not None:
-            fb.command(u)
-        X = np.asarray(F(x0=xz, p=np.concatenate([u, [w0, w1], p]))["xf"])
-        if not np.all(np.isfinite(X)):
-            raise SolverError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
-        sub = t + dt * (np.arange(substeps) + 1) / substeps
-        t_fine.extend(sub)
-        x_fine.extend(X[:6].T)
-        u_fine.extend([u] * substeps)
-        xz = X[:, -1].copy()
-        x = xz[:6].copy()
-        ts.append(t)
-        us.append(u)
-        rs.append(ref)
-        if abs(x[0]) >= math.pi / 2:
-            raise SolverError(f"closed loop reached |theta| >= 90 deg at t={t + dt:.3f} s")
+    # The samples' objects are short-lived; the setup's are not.  Freezing the setup out of
+    # the collector keeps full collections (of every CasADi/numpy object alive) out of the
+    # timed steps: they were the 4-5 ms p99 spikes of a ~1 ms MPC step.
+    gc.collect()
+    gc.freeze()
+    try:
+        t_wall = time.perf_counter()
+        for k in range(n):
+            t = k * dt
+            ref = np.asarray(reference(t), dtype=float)
+            t0 = time.perf_counter()
+            xc = x.copy() if fb is None else fb.estimate(t, xz, float(gust(t)))
+            u = np.asarray(controller(t, xc, ref), dtype=float).ravel()
+            times.append(time.perf_counter() - t0)
+            if u.shape != (2,) or not np.all(np.isfinite(u)):
+                raise SolverError(f"controller {getattr(controller, 'name', controller)!r} returned "
+                                   f"{u!r} at t={t:.3f} s; expected 2 finite commands (psi_cmd, cd0_cmd)")
+            w0, w1 = float(gust(t)), float(gust(t + dt))
+            if fb is not None:
+                fb.command(u)
+            X = np.asarray(F(x0=xz, p=np.concatenate([u, [w0, w1], p]))["xf"])
+            if not np.all(np.isfinite(X)):
+                raise SolverError(f"closed loop diverged (non-finite state) at t={t:.3f} s")
+            sub = t + dt * (np.arange(substeps) + 1) / substeps
+            t_fine.extend(sub)
+            x_fine.extend(X[:6].T)
+            u_fine.extend([u] * substeps)
+            xz = X[:, -1].copy()
+            x = xz[:6].copy()
+            ts.append(t)
+            us.append(u)
+            rs.append(ref)
+            if abs(x[0]) >= math.pi / 2:
+                raise SolverError(f"closed loop reached |theta| >= 90 deg at t={t + dt:.3f} s")
+    finally:
+        gc.unfreeze()
     wall = time.perf_counter() - t_wall
     t_fine = np.asarray(t_fine)
     xs = np.asarray(x_fine).T
