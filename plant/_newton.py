@@ -131,7 +131,10 @@ def _continue(model, z, ua, ub, p):
     input at which an equilibrium was found when ``reached`` is False.
     """
     du = ub - ua
-    h = _MAX_FRACTION if du[0] == 0 else min(_MAX_FRACTION, _PSI_STEP / abs(du[0]))
+    # the first step is at most _PSI_STEP of psi (and a quarter of the way); compared, not
+    # divided, so a tiny psi change does not overflow
+    h = (_MAX_FRACTION if abs(du[0]) <= _PSI_STEP / _MAX_FRACTION
+         else _PSI_STEP / abs(du[0]))
     s, res = 0.0, 0.0
     dz = _tangent(model, z, ua, p, du)
     while s < 1.0:

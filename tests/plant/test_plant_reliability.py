@@ -369,3 +369,16 @@ def test_radius_whose_square_overflows_is_a_specimen_error():
     from samara_ctrl.plant import SamaraParams
     with pytest.raises(SpecimenError, match="inertia f m R\\^2 / 3 is inf"):
         SamaraParams("x", mass=1e-4, radius=1.3407807929942597e+154, chord=0.01, f=0.2, cd0=0.1)
+
+
+def test_newton_trim_at_a_subnormal_psi_does_not_overflow():
+    """A psi change of 1e-310 rad once overflowed the continuation's first step size
+    (``_PSI_STEP / |dpsi|``, a RuntimeWarning in a hypothesis example); compared now."""
+    import warnings
+
+    from samara_ctrl.plant import specimen, trim
+    sp = specimen("norberg")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        t = trim(sp, psi=1e-310, method="newton")
+    assert t.theta == pytest.approx(trim(sp).theta, rel=1e-9)
