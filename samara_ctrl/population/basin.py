@@ -45,7 +45,7 @@ from samara_ctrl.errors import InputError
 from samara_ctrl.plant.model import DEFAULT_NODES
 from samara_ctrl.results import JSONResult
 
-from .transient import NEIGHBOURHOOD, trim_distance
+from .transient import NEIGHBOURHOOD, settle_index, trim_distance
 
 __all__ = ["basin", "BasinMap", "AXES", "CLASS_NAMES", "DEFAULT_TOLERANCE",
            "DEFAULT_THETA_LIMIT_DEG", "DEFAULT_CHUNK", "CHUNK_BYTES"]
@@ -361,14 +361,13 @@ def _classify(traj, t, xs, tol, limit):
     th, v = traj[:, :, 0], traj[:, :, 3]
     with np.errstate(invalid="ignore"):           # NaN compares False: never beyond or inside
         beyond = np.abs(th) > limit
-        inside = trim_distance(np.moveaxis(traj, 2, 0), np.asarray(xs[:4]), tol) <= 1.0
+        dist = trim_distance(np.moveaxis(traj, 2, 0), np.asarray(xs[:4]), tol)
     failed = last < N - 1
     tumbled = beyond.any(axis=1)
-    tail = np.argmin(inside[:, ::-1], axis=1)                # trailing samples inside
-    tail[inside[:, -1] & (tail == 0)] = N                    # inside all the time
-    settled = ~failed & ~tumbled & (tail > 0)
+    k_in = settle_index(dist)              # the transient study's rule: -1 = not settled
+    settled = ~failed & ~tumbled & (k_in >= 0)
     code = np.where(tumbled, TUMBLES, np.where(settled, AUTOROTATES, NO_SETTLE))
-    k_a = np.minimum(N - tail, N - 1)
+    k_a = np.where(k_in >= 0, k_in, N - 1)
     t_a = np.where(settled, t[k_a], np.nan)
     height = -traj[np.arange(m), np.where(settled, k_a, last), 5]
     peak = -v.min(axis=1)
