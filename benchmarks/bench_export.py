@@ -5,7 +5,9 @@ nothing.
 For Norberg's samara at 50 Hz, ``export_controller`` writes and compiles (system C
 compiler, -O2) the LQR law (heave and mimo loops), the EKF step (default sensors; its
 code size is the mimo export's with the EKF minus the one without) and the compiled RTI
-MPC step (mimo, N = 20) with HPIPM (the default) and with qrqp.  The generated harness
+MPC step (mimo, N = 20) with HPIPM (the default: the Riccati recursion first, HPIPM only
+when its solution violates an inequality), with HPIPM on every call (the baseline) and
+with qrqp.  The generated harness
 times every C call with ``clock_gettime`` (median and p99 over all calls) and counts the
 step's own heap use (``-Wl,--wrap=malloc``) and the calls that returned non-zero: on the
 export's sample inputs for the LQR and the EKF, on 1,000 recorded MPC inputs (a
@@ -15,7 +17,8 @@ each C time the same function in Python (CasADi's virtual machine,
 ``"rti-compiled"`` step (-O1 -march=native, called through ``BufferedCall``).  For the
 MPC the linearisation part of the step (gradient, constraints, their Jacobian and the
 Gauss-Newton Hessian at the warm start) is also built alone at -O2 and timed, so the
-rest of the C step is the QP (HPIPM or qrqp, with CasADi's setup and malloc around it).
+rest of the C step is the QP (HPIPM or qrqp, with CasADi's setup and malloc around it);
+the default step is also timed on the rows that take each branch apart.
 
 Targets: EKF step <= 50 us in C; exported MPC step <= 0.5 ms median.  The machine is
 shared (``uptime`` before and after): read the p99 with that in mind.
@@ -214,35 +217,64 @@ def main(argv=None):
     print("targets: EKF step <= 50 us in C; exported MPC step <= 0.5 ms median")
 
 
+def _paths(step, rows):
+    """Per row: True where the compiled step took the Riccati branch (zero bound
+    multipliers), from the same inputs as the harness."""
+    base = getattr(step, "fn", step)
+    out = []
+    for r in rows:
+        try:
+            res = step(*_args(base, r))
+        except RuntimeError:
+            out.append(False)
+            continue
+        out.append(not np.any(np.asarray(res[6])))
+    return np.array(out)
+
+
 def _bench_mpc(cp, tmp, args, table, notes):
     from samara_ctrl.controllers.export import export_controller
     from samara_ctrl.controllers.mpc import MPCController
-    for qpsol in ("hpipm", "qrqp"):
-        out = Path(tmp, f"mpc_{qpsol}")
+    for qpsol, riccati in (("hpipm", True), ("hpipm", False), ("qrqp", True)):
+        tag = f"{qpsol}{'' if riccati else ', QP every call'}"
+        out = Path(tmp, f"mpc_{qpsol}_{int(riccati)}")
         t0 = time.perf_counter()
         try:
             res = export_controller("norberg", "mpc", loop="mimo", out=out, qpsol=qpsol,
-                                    repeats=1)
+                                    repeats=1, riccati=riccati)
         except Exception as exc:      # noqa: BLE001 - a benchmark reports and goes on
-            notes.append(f"MPC {qpsol} export failed: {type(exc).__name__}: {exc}")
+            notes.append(f"MPC {tag} export failed: {type(exc).__name__}: {exc}")
             continue
-        notes.append(f"MPC {qpsol}: export {time.perf_counter() - t0:.1f} s")
+        notes.append(f"MPC {tag}: export {time.perf_counter() - t0:.1f} s")
+        opts = {"riccati": riccati}
         vm = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
-                           codegen=False)
+                           codegen=False, solver_options=opts)
         rows = _mpc_rows(vm)       # its own warm starts: qrqp warm-started with HPIPM's
         timing = _harness(out, rows, args.mpc_repeats)   # multipliers takes ~0.2 s a call
         py = _python_time(vm.ocp_solver.step_function(), rows)
-        comp = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol)
+        comp = MPCController(cp, "mimo", dt=0.02, solver="rti-compiled", qpsol=qpsol,
+                             solver_options=opts)
         py_c = _python_time(comp.ocp_solver._step, rows) if comp.ocp_solver.compiled else None
-        _row(table, f"MPC {qpsol}", res, "samara_mpc_step", py, extra_py=py_c, timing=timing)
-        if qpsol == "hpipm":
-            lin = _linearisation_us(vm.ocp_solver, tmp)
-            notes.append(f"MPC hpipm: of the {timing[0]:.0f} us C median the linearisation "
-                         f"part alone takes {lin:.0f} us (-O2, timed through Python: ~5 us "
-                         f"call overhead), the rest ({timing[0] - lin:.0f} us) is the QP: "
-                         f"CasADi's HPIPM setup, 5 mallocs and HPIPM's iterations")
+        _row(table, f"MPC {tag}", res, "samara_mpc_step", py, extra_py=py_c, timing=timing)
+        if qpsol == "hpipm" and riccati:
+            fast = _paths(comp.ocp_solver._step, rows)
+            parts = []
+            for name, sel in (("Riccati branch", fast), ("HPIPM branch", ~fast)):
+                if sel.sum() >= 10:
+                    t = _harness(out, rows[sel], args.mpc_repeats)
+                    parts.append(f"{name} {int(sel.sum())} rows: median {t[0]:.0f} us, "
+                                 f"p99 {t[1]:.0f} us")
+                else:
+                    parts.append(f"{name} {int(sel.sum())} rows (too few to time)")
+            notes.append("MPC hpipm C step by branch: " + "; ".join(parts))
             verdict = "MET" if timing[0] <= 500 else "MISSED"
             notes.append(f"target MPC C median <= 500 us: {verdict} ({timing[0]:.0f} us)")
+        if qpsol == "hpipm" and not riccati:
+            lin = _linearisation_us(vm.ocp_solver, tmp)
+            notes.append(f"MPC hpipm, QP every call: of the {timing[0]:.0f} us C median the "
+                         f"linearisation part alone takes {lin:.0f} us (-O2, timed through "
+                         f"Python: ~5 us call overhead), the rest ({timing[0] - lin:.0f} us) "
+                         f"is the QP: CasADi's HPIPM setup, 5 mallocs and HPIPM's iterations")
 
 
 def _has(module):

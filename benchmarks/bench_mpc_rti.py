@@ -1,7 +1,9 @@
 """The compiled RTI step against today's RTI and IPOPT: prints measured figures, asserts nothing.
 
 For ``solver="rti-compiled"`` (the whole real-time iteration - linearisation,
-HPIPM QP, shift - as one compiled CasADi function per sample), today's
+the QP by one Riccati recursion when no inequality binds and by HPIPM when one
+does, shift - as one compiled CasADi function per sample), the same step with
+HPIPM on every sample (``rti-comp/QP``, the baseline of the Riccati branch), today's
 ``"rti"`` (``sqpmethod`` with one iteration) and ``"ipopt"`` (converged), on
 the Norberg specimen, MIMO loop, N = 20, 50 Hz, in the closed-loop
 scenarios ``heave-step`` and ``pitch-step`` (and ``gust`` with ``--gust``),
@@ -29,7 +31,12 @@ import time
 
 import numpy as np
 
-SOLVERS = ("rti-compiled", "rti", "ipopt")
+#: label -> (solver, extra MPC options); "QP every call": the compiled step without its
+#: Riccati branch (HPIPM on every sample), the baseline of the Riccati branch
+VARIANTS = {"rti-compiled": ("rti-compiled", {}),
+            "rti-comp/QP": ("rti-compiled", {"solver_options": {"riccati": False}}),
+            "rti": ("rti", {}), "ipopt": ("ipopt", {})}
+SOLVERS = tuple(VARIANTS)
 
 
 def _uptime():
@@ -57,31 +64,42 @@ def main(argv=None):
     from samara_ctrl.closed_loop.scenarios import run_scenario
 
     scenarios = ("heave-step", "pitch-step") + (("gust",) if args.gust else ())
-    opts = {"rti-compiled": {"cflags": args.cflags} if args.cflags else {}}
+    def opts(label):
+        o = dict(VARIANTS[label][1])
+        if args.cflags and VARIANTS[label][0] == "rti-compiled":
+            o["cflags"] = args.cflags
+        return o
+
+    def run(label, sc, **kw):
+        return run_scenario("norberg", sc, "mpc", loop="mimo", solver=VARIANTS[label][0],
+                            mpc_options=opts(label), **kw)
+
     print(f"uptime (start): {_uptime()}")
     print(f"== MPC step on 'norberg', loop 'mimo', N = 20, 50 Hz: {', '.join(SOLVERS)}; "
           f"{args.repeats} repeat(s) interleaved (IPOPT once) ==")
     t0 = time.perf_counter()
     for s in SOLVERS:                     # build / compile once outside the timing
-        run_scenario("norberg", scenarios[0], "mpc", loop="mimo", solver=s, t_end=2.1,
-                     mpc_options=opts.get(s))
+        run(s, scenarios[0], t_end=2.1)
     print(f"warm-up (builds, compiles unless cached): {time.perf_counter() - t0:.1f} s")
 
     times = {(sc, s): [] for sc in scenarios for s in SOLVERS}
     falls = {k: 0 for k in times}
     crit = {k: [] for k in times}
-    last = {}
+    last, paths = {}, {}
     for r in range(args.repeats):
         for sc in scenarios:
             for s in SOLVERS:
                 if s == "ipopt" and r > 0:
                     continue
-                out = run_scenario("norberg", sc, "mpc", loop="mimo", solver=s,
-                                   mpc_options=opts.get(s))
+                out = run(s, sc)
                 times[sc, s] += list(out["result"].solve_times * 1e3)
                 falls[sc, s] += int(out["metrics"]["fallbacks"])
                 crit[sc, s].append(bool(out["metrics"]["criteria_hold"]))
                 last[sc, s] = out["result"]
+                qp = out["controller"].stats().get("qp_paths", {})
+                for kk, vv in qp.items():
+                    paths.setdefault((sc, s), {}).setdefault(kk, 0)
+                    paths[sc, s][kk] += vv
 
     print(f"\nper-step time of the whole controller call (ms), all repeats; closed-loop "
           f"difference against today's 'rti' in the same scenario:")
@@ -106,6 +124,17 @@ def main(argv=None):
           f"(target <= 1), p99 {np.percentile(fast, 99):.3f} ms (target <= 3); today's rti: "
           f"median {np.median(base):.3f} ms, p99 {np.percentile(base, 99):.3f} ms "
           f"({np.median(base) / np.median(fast):.1f}x)")
+    qpe = np.concatenate([times[sc, "rti-comp/QP"] for sc in scenarios])
+    print(f"rti-compiled with HPIPM on every sample (no Riccati branch): median "
+          f"{np.median(qpe):.3f} ms, p99 {np.percentile(qpe, 99):.3f} ms "
+          f"({np.median(qpe) / np.median(fast):.2f}x the default)")
+    for sc in scenarios:
+        p = paths.get((sc, "rti-compiled"), {})
+        if p:
+            n = sum(p.values())
+            print(f"  {sc}: QP solved by the Riccati recursion in {p.get('riccati', 0)} of {n} "
+                  f"samples ({100 * p.get('riccati', 0) / max(n, 1):.1f} %), by HPIPM in "
+                  f"{p.get('qp', 0)}")
     print(f"uptime (end):   {_uptime()}")
     return 0
 

@@ -264,7 +264,7 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
                       dt: float = 0.02, estimator: str | None = None, out,
                       force: bool = False, compile: bool = True, references=None,
                       qpsol: str = "hpipm", repeats: int = 20,
-                      opt: str = "-O2") -> ExportResult:
+                      opt: str = "-O2", riccati: bool = True) -> ExportResult:
     """Write a controller (and estimator) as self-contained C into ``out``.
 
     Parameters
@@ -301,6 +301,10 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
         Optimisation level of the build (default ``"-O2"``; the numbers do
         not depend on it: C99 without ``-ffast-math`` or ``-march``, IEEE
         double arithmetic in source order).
+    riccati : bool, optional
+        MPC: solve each QP first by one Riccati recursion without its
+        inequalities and call the QP solver only when that solution violates
+        one (default; the same solution); False: the QP solver on every call.
 
     Returns
     -------
@@ -337,7 +341,7 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
                 else [tuple(float(v) for v in r) for r in references])
         steps.append(lqr_step(ctrl, refs))
     else:
-        steps.append(mpc_step(cplant, loop, dt, qpsol))
+        steps.append(mpc_step(cplant, loop, dt, qpsol, riccati=riccati))
     if estimator == "ekf":
         steps.append(ekf_step(cplant, dt))
     out = Path(out)

@@ -51,7 +51,8 @@ def _matrix(name, n, unit):
     return [(f"{name}[{i},{j}]", unit) for j in range(n) for i in range(n)]
 
 
-def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float = 1.0) -> dict:
+def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float = 1.0,
+             riccati: bool = True) -> dict:
     """The MPC's compiled RTI step as an exported step (function, contract, recorded inputs).
 
     Parameters
@@ -68,6 +69,11 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
         ``malloc`` in every call; qrqp is plain generated C without heap).
     t_end : float
         Length of the heave-step run whose step inputs are the sample inputs (s).
+    riccati : bool, optional
+        Solve each QP first by the Riccati recursion without its
+        inequalities, the QP solver only when that violates one (default;
+        :mod:`~samara_ctrl.controllers.riccati`); False: the QP solver on
+        every call.
 
     Returns
     -------
@@ -93,7 +99,8 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
     from .export_lqr import UNITS
     from .mpc import MPCController
     from .rti import hpipm_flags
-    ctrl = MPCController(cplant, loop, dt=dt, solver="rti-compiled", qpsol=qpsol, codegen=False)
+    ctrl = MPCController(cplant, loop, dt=dt, solver="rti-compiled", qpsol=qpsol, codegen=False,
+                         solver_options={"riccati": bool(riccati)})
     s = ctrl.ocp_solver
     fn = _renamed(s.step_function(), "samara_mpc_step")
     states = [(n, UNITS[n]) for n in CL_STATES]
@@ -105,7 +112,9 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
     labels["u0"] = [(INPUT_NAMES[j], UNITS[INPUT_NAMES[j]]) for j in s.inputs]
     labels["status"] = [("status", "0 ok, 1 QP infeasible, 2 non-finite: fall back")]
     notes = [f"Horizon N = {s.N}, {s.nw} decision variables, {s.ng} constraints, QP solver "
-             f"{qpsol}.", "Warm start: w0, lam_x0, lam_g0 = the previous call's w_next,",
+             f"{qpsol}" + (", called only when the Riccati recursion's solution of the QP"
+                           " without its inequalities violates one (then that solution is"
+                           " the QP's)." if riccati else " on every call."), "Warm start: w0, lam_x0, lam_g0 = the previous call's w_next,",
              "lam_x_next, lam_g_next; cold start w0 = a0 held along the horizon, zero",
              "multipliers.  x_ref, u_ref, P: the target of the reference and its terminal",
              "weight (from the Python MPC's target table; constant for a constant reference).",

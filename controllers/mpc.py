@@ -304,6 +304,7 @@ class MPCController(_Targeting):
         self.solver_times = []
         self.iterations = []
         self.statuses = []
+        self.qp_paths = {"riccati": 0, "qp": 0}
         self.wind_estimates = []
         self.w_hat = 0.0
         self._x_prev = None
@@ -369,12 +370,14 @@ class MPCController(_Targeting):
         reason, iters, t_solver, clipped = None, 0, 0.0, False
         try:
             t1 = time.perf_counter()
-            s.last_status = "not solved"
+            s.last_status, s.last_qp_path = "not solved", None
             try:
                 w, lx, lg, iters, status, clipped = self._solve_step(pv, v0, cold)
             finally:
                 t_solver = time.perf_counter() - t1
                 self.statuses.append(s.last_status)
+                if s.last_qp_path is not None:
+                    self.qp_paths[s.last_qp_path] += 1
             u = u_ref[:2].copy()
             u[s.inputs] = s.layout.first_move(w)
             self.last_solution = w
@@ -466,7 +469,10 @@ class MPCController(_Targeting):
         ``cold_restarts`` samples whose warm-started solve failed and was
         retried from a cold start (a fallback only if the retry failed too),
         ``saturated_refs`` samples whose reference was saturated to the
-        nearest reachable one.
+        nearest reachable one; ``qp_paths`` (``"rti-compiled"``) the samples
+        whose QP the Riccati recursion solved (no inequality active,
+        :mod:`~samara_ctrl.controllers.riccati`) and those that needed the
+        QP solver.
 
         Returns
         -------
@@ -497,6 +503,7 @@ class MPCController(_Targeting):
                 "wind_estimate": {"last": self.w_hat,
                                   "max_abs": float(np.max(np.abs(self.wind_estimates)))
                                   if self.wind_estimates else 0.0},
+                "qp_paths": dict(self.qp_paths),
                 "compiled": self.compiled}
 
     def __repr__(self):

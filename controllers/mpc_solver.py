@@ -42,7 +42,7 @@ from samara_ctrl.errors import SolverError
 from .actuators import CL_STATES
 from .loops import INPUT_NAMES, OUTPUT_NAMES, box_limits, channels, rate_limits
 from .transcription import ShootingLayout
-from . import codegen
+from . import codegen, riccati
 from .ocp import CODEGEN_QP_SOLVERS, DEFAULT_QPSOL
 from .prediction import compiled_stage_function, stage_function, stage_jacobian, wind_sensitivity
 from .rti import (BufferedCall, build_rti_step, call_step, compile_rti_step,
@@ -140,7 +140,7 @@ class MPCSolver:
         self.rate_limits = (rate_limits(cplant) if problem.rate_limits is None
                             else np.array(problem.rate_limits, dtype=float))
         self.max_move = self.rate_limits * self.dt          # per sample (inf allowed)
-        self.last_status = "not solved"
+        self.last_status, self.last_qp_path = "not solved", None
         self._build()
 
     # ------------------------------------------------------------------
@@ -265,10 +265,11 @@ class MPCSolver:
             opts["hpipm"].update({k: RTI_QP_TOL for k in _HPIPM_RES})
         if self.solver == "rti-compiled":
             opts.update(self.settings.solver_options or {})
+        use_riccati = bool(opts.pop("riccati", True))
         lin = stage_linearisation(lambda fm: self._transcribe(fm, 1.0)[0], self.F, self.N)
         return build_rti_step(lin, self._gn_hessian(Fmap, 1.0),
                               (self._lbw, self._ubw, self._lbg, self._ubg), self.layout,
-                              qpsol, opts)
+                              qpsol, opts, use_riccati=use_riccati)
 
     def fit_wind(self, x_prev, u_prev, w_hat, x):
         """Two Gauss-Newton steps fitting the wind to the last one-step prediction error.
@@ -504,6 +505,7 @@ class MPCSolver:
         w, lam_x, lam_g, flag, status = call_step(self._step, pv, self.na, self.nx, w0, lam_x0,
                                                   lam_g0)
         self.last_status = status
+        self.last_qp_path = riccati.branch_taken(flag, lam_x, lam_g[self._lbg != self._ubg])
         if flag not in (0, 2):
             raise StepFailure("solver", f"RTI step status {status!r} (flag {flag})")
         if flag == 2 or not np.all(np.isfinite(w)):

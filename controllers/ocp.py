@@ -34,7 +34,11 @@ fails there with its name.  Solvers (``solver=``):
               :meth:`~samara_ctrl.controllers.mpc_solver.MPCSolver.step_function`),
               called once per sample with no Python per stage; its QP solver is
               ``"hpipm"`` (default) or ``"qrqp"``, ``max_iter`` must be 1, and
-              ``solver_options`` are QP-solver (conic) options.  The step is
+              ``solver_options`` are QP-solver (conic) options, plus
+              ``"riccati"`` (default True): solve the QP first without its
+              inequalities by one Riccati recursion
+              (:mod:`~samara_ctrl.controllers.riccati`) and call the QP solver
+              only when that solution violates one (same solution).  The step is
               compiled with ``cflags`` plus ``-march=native`` (keyed by the
               CPU, :func:`~samara_ctrl.controllers.rti.cpu_flags`).  Same
               first move as ``"rti"`` to 1e-8, same closed loops to 1e-7

@@ -53,7 +53,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from . import codegen
+from . import codegen, riccati
 
 __all__ = ["build_rti_step", "stage_linearisation", "compile_rti_step", "generate_step_source",
            "fix_hpipm_source", "hpipm_flags", "STATUS", "QP_FEAS_TOL", "STEP_INPUTS",
@@ -200,7 +200,8 @@ def stage_linearisation(transcribe, F: ca.Function, N: int) -> tuple:
     return ca.Function("rti_lin", [w0, p0], lin_aff(w0, p0, F0, A0, B0, X0, U0))
 
 
-def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict) -> ca.Function:
+def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict, *,
+                   use_riccati: bool = True) -> ca.Function:
     """The RTI step of a transcribed problem as one (code-generatable) CasADi function.
 
     Parameters
@@ -218,6 +219,11 @@ def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict) -> c
         The QP solver.
     qp_options : dict
         Its options (for HPIPM the OCP structure ``N, nx, nu, ng``).
+    use_riccati : bool, optional
+        First solve the QP without its inequalities by the Riccati
+        recursion (:mod:`~samara_ctrl.controllers.riccati`) and call the QP
+        solver only if that solution violates one (default True; the
+        answer is the QP's solution either way).
 
     Returns
     -------
@@ -242,9 +248,17 @@ def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict) -> c
     grad, g0, Jg = lin(w0, pv)
     H = hess(w0, pv)
     lba, uba, lbx, ubx = lbg - g0, ubg - g0, lbw - w0, ubw - w0
-    sol = qp(h=H, g=grad, a=Jg, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
-             x0=ca.DM.zeros(nw), lam_x0=lam_x0, lam_a0=lam_g0)
-    dw, lam_x, lam_g = sol["x"], sol["lam_x"], sol["lam_a"]
+    blocks = (riccati.stage_blocks(layout, Asp, Hsp, bounds[2], bounds[3])
+              if use_riccati else None)
+    if blocks is not None and not _unit_blocks(lin, blocks, layout):
+        blocks = None
+    if blocks is None:
+        sol = qp(h=H, g=grad, a=Jg, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
+                 x0=ca.DM.zeros(nw), lam_x0=lam_x0, lam_a0=lam_g0)
+        dw, lam_x, lam_g = sol["x"], sol["lam_x"], sol["lam_a"]
+    else:
+        dw, lam_x, lam_g = _riccati_or_qp(qp, blocks, layout, (H, grad, Jg, g0),
+                                          (lba, uba, lbx, ubx), (lam_x0, lam_g0))
     wn = w0 + dw
     Adw = ca.mtimes(Jg, dw)
     viol = ca.mmax(ca.vertcat(lba - Adw, Adw - uba, lbx - dw, dw - ubx))
@@ -257,6 +271,44 @@ def build_rti_step(lin, hess, bounds, layout, qpsol: str, qp_options: dict) -> c
         lam_g[perm_g.tolist()], status, wn, lam_x, lam_g)]
     return ca.Function("rti_step", [a0, x_ref, u_ref, P, wind, w0, lam_x0, lam_g0], outs,
                        list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+
+def _unit_blocks(lin, blocks, layout) -> bool:
+    """Whether the gap rows carry ``-I`` on ``a_{k+1}`` and the initial rows ``I`` on
+    ``a_0`` (evaluated once at a random point: the blocks are constant)."""
+    rng = np.random.default_rng(0)
+    J = lin(rng.normal(size=lin.size1_in(0)), rng.normal(size=lin.size1_in(1)))[2]
+    J = np.asarray(ca.densify(J))
+    eye = np.eye(layout.na)
+    ok = np.array_equal(J[np.ix_(blocks["init"], layout._ia[0])], eye)
+    for k, r in enumerate(blocks["gap"]):
+        ok = ok and np.array_equal(J[np.ix_(r, layout._ia[k + 1])], -eye)
+    return bool(ok)
+
+
+def _riccati_or_qp(qp, blocks, layout, data, qp_bounds, warm):
+    """The QP's solution: the Riccati recursion's if it meets every inequality, else
+    the QP solver's (a ``Switch``: one branch runs)."""
+    H, grad, Jg, g0 = data
+    eqp = riccati.equality_qp(blocks, layout, H.sparsity(), Jg.sparsity())
+    ins = [ca.MX.sym(n, e.sparsity()) for n, e in
+           zip(("H", "grad", "Jg", "lba", "uba", "lbx", "ubx", "lam_x0", "lam_g0"),
+               (H, grad, Jg) + tuple(qp_bounds) + tuple(warm))]
+    fast = [ca.MX.sym(n, layout.nw if n != "lam_g" else Jg.size1()) for n in ("dw", "lam_x",
+                                                                            "lam_g")]
+    sol = qp(h=ins[0], g=ins[1], a=ins[2], lba=ins[3], uba=ins[4], lbx=ins[5], ubx=ins[6],
+             x0=ca.DM.zeros(layout.nw), lam_x0=ins[7], lam_a0=ins[8])
+    solver = ca.Function("rti_qp_solver", ins + fast, [sol["x"], sol["lam_x"], sol["lam_a"]])
+    passed = ca.Function("rti_qp_riccati", ins + fast, fast)
+    select = ca.Function.if_else("rti_qp_select", passed, solver)
+    dwf, lxf, lgf = eqp(H, grad, Jg, g0)
+    lba, uba, lbx, ubx = qp_bounds
+    ineq = blocks["ineq"].tolist()
+    Adw = ca.mtimes(Jg, dwf)
+    margin = ca.mmin(ca.vertcat(dwf - lbx, ubx - dwf, Adw[ineq] - lba[ineq],
+                                uba[ineq] - Adw[ineq]))
+    out = select(margin >= 0, H, grad, Jg, *qp_bounds, *warm, dwf, lxf, lgf)  # NaN: solver
+    return out[0], out[1], out[2]
 
 
 def cpu_flags() -> str:

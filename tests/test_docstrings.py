@@ -38,6 +38,8 @@ PACKAGES = [
     "samara_ctrl.cli_basin",
     "samara_ctrl.cli_args",
     "samara_ctrl.controllers.export",
+    "samara_ctrl.controllers.rti",
+    "samara_ctrl.controllers.riccati",
     "samara_ctrl.cli_export",
 ]
 
