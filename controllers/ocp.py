@@ -42,9 +42,10 @@ fails there with its name.  Solvers (``solver=``):
               compiled with ``cflags`` plus ``-march=native`` (keyed by the
               CPU, :func:`~samara_ctrl.controllers.rti.cpu_flags`).  Same
               first move as ``"rti"`` to 1e-8, same closed loops to 1e-7
-              deg; about 2x faster per call in
-              ``benchmarks/bench_mpc_rti.py``.  Not the default yet: the
-              golden outputs record ``"rti"``.
+              deg; about 4x faster per call in
+              ``benchmarks/bench_mpc_rti.py`` (0.6 ms median).  Not the
+              default: a new parameter set costs a 20-50 s compile (cached
+              afterwards), and the golden outputs record ``"rti"``.
 
 ``"rti"`` / ``"sqp"`` take ``qpsol`` = ``"hpipm"`` (structure-exploiting
 interior point with Riccati recursion, the default), ``"qrqp"`` (CasADi's

@@ -178,3 +178,28 @@ def test_controller_counts_branches(cplant):
     assert paths["riccati"] > 0.5 * st_["calls"]      # the heave step binds only briefly
     assert paths["qp"] > 0                            # ... but it does bind
     assert out["metrics"]["fallbacks"] == 0
+
+
+@pytest.mark.parametrize("loop, integral", [("heave", True), ("pitch", True),
+                                            ("mimo", False)])
+def test_other_loops_same_step_as_hpipm_alone(cplant, loop, integral):
+    """One input (heave, pitch) and no integrators: the structure is found and the
+    step is HPIPM's, on a sample that takes the Riccati branch and on one that does not."""
+    from samara_ctrl.plant import trim
+    kw = dict(trim=trim(cplant.params), solver="rti-compiled", codegen=False,
+              integral=integral)
+    fast = MPCController(cplant, loop, **kw)
+    base = MPCController(cplant, loop, solver_options={"riccati": False}, **kw)
+    s = fast.ocp_solver
+    lin, hess = _qp(s)
+    assert riccati.stage_blocks(s.layout, lin.sparsity_out(2), hess.sparsity_out(0),
+                                s._lbg, s._ubg) is not None
+    eq = s._lbg == s._ubg
+    branches = set()
+    for case in [(0.0005, 1.0, 0.0, 1.0), (0.0, 0.6, 0.0, 0.97)]:
+        a0, pv = _data(fast, *case)
+        f, h = _step(fast, a0, pv), _step(base, a0, pv)
+        branches.add(riccati.branch_taken(int(f[4][0]), f[6], f[7][~eq]))
+        assert f[4][0] == h[4][0] == 0
+        np.testing.assert_allclose(f[0], h[0], rtol=0, atol=1e-8)
+    assert branches == {"riccati", "qp"}
