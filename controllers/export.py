@@ -31,10 +31,17 @@ The steps:
     solver has one; without it ``controller="mpc"`` is refused
     (:class:`MPCExportUnavailable`).  CasADi's generated HPIPM code leaves
     options unset; :func:`~samara_ctrl.controllers.rti.fix_hpipm_source` is
-    applied to the generated source (as for the Python step).  It links
-    ``libhpipm``/``libblasfeo`` and calls ``malloc``/``free`` in every call
-    (HPIPM's workspace): the harness counts those bytes
-    (``-Wl,--wrap=malloc``), the summary reports them.
+    applied to the generated source (as for the Python step).  Its QP is
+    solved by one Riccati recursion when no inequality binds and by HPIPM
+    otherwise (:mod:`~samara_ctrl.controllers.riccati`; ``riccati=False``:
+    HPIPM every call).  It links ``libhpipm``/``libblasfeo`` and calls
+    ``malloc``/``free`` in every call that reaches HPIPM (its workspace):
+    the harness counts those bytes (``-Wl,--wrap=malloc``), the summary
+    reports them.
+``samara_mpc_target(ref) -> (x_ref, u_ref, P, found)``
+    with the MPC step: the Python controller's targets (steady state, input,
+    terminal weight) of the design point and the stored references, bit
+    for bit; ``found = 0`` for any other reference.
 
 Files already in the folder are replaced only if an earlier export wrote
 them and they are unchanged since (the folder's
@@ -60,7 +67,7 @@ from . import export_c
 from .codegen import compiler_command
 from .rti import fix_hpipm_source
 from .export_lqr import NEWTON_ITERATIONS, lqr_step, lqr_step_function, scenario_references
-from .export_steps import MPCExportUnavailable, ekf_step, mpc_step
+from .export_steps import MPCExportUnavailable, ekf_step, mpc_step, mpc_target_step
 from .loops import box_limits
 
 __all__ = ["ExportResult", "ExportCompilerError", "MPCExportUnavailable", "export_controller",
@@ -287,8 +294,9 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
     compile : bool, optional
         Compile the sources and the harness and time the steps (default).
     references : iterable of (float, float), optional
-        LQR references whose Python targets are stored in the C step (see
-        :func:`lqr_step_function`); default the closed-loop scenarios' step
+        References whose Python targets are stored in the C code (the LQR
+        step, see :func:`lqr_step_function`; the MPC's
+        ``samara_mpc_target``); default the closed-loop scenarios' step
         targets (:func:`scenario_references`).
     qpsol : {"hpipm", "qrqp"}, optional
         QP solver of the exported MPC step: HPIPM (default, the Python
@@ -341,7 +349,10 @@ def export_controller(spec="norberg", controller: str = "lqr", *, loop: str | No
                 else [tuple(float(v) for v in r) for r in references])
         steps.append(lqr_step(ctrl, refs))
     else:
-        steps.append(mpc_step(cplant, loop, dt, qpsol, riccati=riccati))
+        st = mpc_step(cplant, loop, dt, qpsol, riccati=riccati)
+        refs = (scenario_references(cplant, st["controller"]) if references is None
+                else [tuple(float(v) for v in r) for r in references])
+        steps += [st, mpc_target_step(st.pop("controller"), refs)]
     if estimator == "ekf":
         steps.append(ekf_step(cplant, dt))
     out = Path(out)

@@ -16,8 +16,12 @@ import numpy as np
 
 from samara_ctrl.errors import InputError
 
-__all__ = ["MPCExportUnavailable", "mpc_step", "ekf_step", "record_mpc_inputs",
-           "record_ekf_inputs"]
+__all__ = ["MPCExportUnavailable", "mpc_step", "mpc_target_step", "ekf_step",
+           "record_mpc_inputs", "record_ekf_inputs"]
+
+#: A reference within this of a stored one (each component) is that one: the Python
+#: controller's target cache rounds references to 1e-12.
+TARGET_MATCH = 5e-13
 
 
 class MPCExportUnavailable(InputError):
@@ -129,6 +133,7 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
                   "a call (measured)."]
     st = _generic_step(fn, f"MPC RTI step (loop {loop}) of {cplant.params.name!r}", labels,
                        record_mpc_inputs(ctrl, t_end=t_end), notes)
+    st["controller"] = ctrl
     if qpsol == "hpipm":
         flags = hpipm_flags().split()
         st["cflags"] = [f for f in flags if f.startswith("-I")]
@@ -141,11 +146,72 @@ def mpc_step(cplant, loop: str, dt: float, qpsol: str = "hpipm", *, t_end: float
             "TARGET matching the CPU, e.g. GENERIC or ARMV7A_ARM_CORTEX_A7) and link",
             "those; the headers are CasADi's include/hpipm_*.h, blasfeo_*.h."]
         st["heap"] = [
-            "samara_mpc_step calls malloc and free in EVERY call (CasADi's HPIPM",
-            "interface allocates HPIPM's workspace, 5 blocks, and frees it before it",
-            "returns; the harness's 'heap:' line gives the peak bytes).  The target",
-            "needs a heap of at least that size and a malloc safe at the control rate."]
+            "samara_mpc_step calls malloc and free in every call that reaches HPIPM",
+            "(CasADi's HPIPM interface allocates HPIPM's workspace, 5 blocks, and frees",
+            "it before it returns; the harness's 'heap:' line gives the peak bytes)." +
+            (" With the Riccati branch that is only a call where an inequality binds." if
+             riccati else ""),
+            "The target needs a heap of at least that size and a malloc safe at the",
+            "control rate."]
     return st
+
+
+def mpc_target_step(ctrl, references) -> dict:
+    """The MPC's targets of stored references as an exported step (a lookup table).
+
+    ``samara_mpc_target(ref[2]) -> (x_ref[6], u_ref[2], P[na x na], found[1])``:
+    for a reference within :data:`TARGET_MATCH` of the design point or of one
+    of ``references``, the target the Python controller uses in its loop
+    (``targets.online``: the steady state, input and terminal weight, bit for
+    bit) and ``found = 1``; otherwise zeros and ``found = 0`` (the terminal
+    weight needs a Riccati equation the flight code does not solve: store
+    the reference at export time).
+
+    Parameters
+    ----------
+    ctrl : MPCController
+        The controller whose step is exported.
+    references : iterable of (float, float)
+        ``(theta_ref, v0_ref)``.
+
+    Returns
+    -------
+    dict
+    """
+    tr, na = ctrl.trim, ctrl.ocp_solver.na
+    refs = []
+    for r in [(tr.theta, tr.v0), *references]:
+        key = ctrl.targets.key(r)
+        if key not in refs:
+            refs.append(key)
+    ref = ca.SX.sym("ref", 2)
+    x_o, u_o, P_o, found = ca.SX.zeros(6), ca.SX.zeros(2), ca.SX.zeros(na, na), ca.SX(0)
+    for key in reversed(refs):
+        x_ref, u_ref, P = ctrl.targets.online(key)[:3]
+        hit = ca.logic_and(ca.fabs(ref[0] - key[0]) <= TARGET_MATCH,
+                           ca.fabs(ref[1] - key[1]) <= TARGET_MATCH)
+        x_o = ca.if_else(hit, ca.DM(np.asarray(x_ref, dtype=float)), x_o)
+        u_o = ca.if_else(hit, ca.DM(np.asarray(u_ref, dtype=float)[:2]), u_o)
+        P_o = ca.if_else(hit, ca.DM(np.asarray(P, dtype=float)), P_o)
+        found = ca.if_else(hit, 1, found)
+    fn = ca.Function("samara_mpc_target", [ref], [ca.densify(v) for v in (x_o, u_o, P_o,
+                                                                           found)],
+                     ["ref"], ["x_ref", "u_ref", "P"] + ["found"])
+    from .actuators import CL_STATES
+    from .export_lqr import UNITS
+    states = [(n, UNITS[n]) for n in CL_STATES]
+    labels = {"ref": [("theta_ref", "rad"), ("v0_ref", "m/s")], "x_ref": states,
+              "u_ref": [("psi_ref", "rad"), ("cd0_ref", "1")],
+              "P": _matrix("P", na, "terminal weight"),
+              "found": [("found", "1: a stored reference, 0: not stored")]}
+    stored = ", ".join(f"({k[0]:.12g} rad, {k[1]:.12g} m/s)" for k in refs)
+    notes = [f"Stored references (theta_ref, v0_ref): {stored}.",
+             "Feed x_ref, u_ref, P to samara_mpc_step.  found = 0: the reference is not",
+             "stored (its terminal weight needs a Riccati equation): keep the last target."]
+    rng = np.random.default_rng(0)
+    samples = np.array([list(k) for k in refs]
+                       + [[k[0] + 1e-3 * rng.standard_normal(), k[1]] for k in refs])
+    return _generic_step(fn, "MPC targets of the stored references", labels, samples, notes)
 
 
 def record_mpc_inputs(ctrl, scenario: str = "heave-step", t_end: float = 1.0) -> np.ndarray:

@@ -277,12 +277,39 @@ def test_exported_mpc_reports_heap_libraries_and_fallback(mpc_hpipm):
     assert not res.heap_free
     peak, n, left = res.heap["samara_mpc_step"]
     assert peak > 0 and n > 0 and left == 0
-    assert "heap USED" in res.summary() and "heap 0" not in res.summary()
+    line = next(ln for ln in res.summary().splitlines() if ln.startswith("samara_mpc_step"))
+    assert "heap USED" in line and "heap 0" not in line
     h = (res.out / "samara_ctrl_controller.h").read_text()
     for text in ("HEAP:", "malloc", "libhpipm", "libblasfeo", "from source for", "fallback (the LQR",
                  "FAILED"):
         assert text in h, text
     assert "hpipm_options.dual_gap_max" in (res.out / "samara_ctrl_generated.c").read_text()
+
+
+@needs_cc
+@needs_mpc_step
+def test_exported_mpc_targets_are_the_python_controllers(cplant, mpc_hpipm, tmp_path):
+    """``samara_mpc_target`` gives, in C, the targets the Python MPC uses in its loop
+    (steady state, input, terminal weight) for the design point and the scenarios'
+    step references, bit for bit, and ``found = 0`` for a reference not stored."""
+    from samara_ctrl.controllers.export_lqr import scenario_references
+    from samara_ctrl.controllers.mpc import MPCController
+    ctrl = MPCController(cplant, "mimo", dt=0.02, solver="rti-compiled", codegen=False)
+    refs = [(ctrl.trim.theta, ctrl.trim.v0), *scenario_references(cplant, ctrl)]
+    assert len(refs) == 3
+    other = [(r[0] + 2e-3, r[1]) for r in refs] + [(refs[0][0], refs[0][1] * 0.9)]
+    c, _ = _run_harness(mpc_hpipm["res"].out, "samara_mpc_target", np.array(refs + other),
+                        tmp_path)
+    na = ctrl.ocp_solver.na
+    for row, r in zip(c, refs):
+        x_ref, u_ref, P = ctrl.targets.online(r)[:3]
+        want = np.concatenate([x_ref, np.asarray(u_ref)[:2], np.asarray(P).ravel(order="F"),
+                               [1.0]])
+        assert row.size == 6 + 2 + na * na + 1
+        np.testing.assert_array_equal(row, want)
+    assert np.all(c[len(refs):, -1] == 0) and not np.any(c[len(refs):, :-1])
+    h = (mpc_hpipm["res"].out / "samara_ctrl_controller.h").read_text()
+    assert "samara_mpc_target" in h and "Stored references" in h
 
 
 @needs_cc
