@@ -67,6 +67,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 from samara_ctrl.errors import InputError
+from ._main_guard import check_main_guard
 
 __all__ = ["run_tasks", "shutdown_pools", "EngineInfo", "ENGINES", "CONNECT_TIMEOUT"]
 
@@ -166,6 +167,7 @@ def run_tasks(fn, tasks, *, engine="auto", n_jobs=1, scheduler=None, progress=Fa
             results, workers = _run_serial(fn, tasks, range(len(tasks)), [None] * len(tasks), bar), 1
         elif engine == "processes":
             _check_picklable(fn)
+            check_main_guard("engine='processes'")
             workers = min(_resolve_n_jobs(n_jobs), len(tasks))
             results, restarts = _run_processes(fn, tasks, workers, bar)
         else:
