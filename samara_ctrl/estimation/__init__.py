@@ -13,14 +13,15 @@
 from .ekf import DEFAULT_P0, DEFAULT_Q, EKF
 from .consistency import NeesNisResult, nees_nis
 from .feedback import EstimateHistory, OutputFeedback
+from .mhe import MHE
 from .observability import (CONTROLLED_STATES, ObservabilityReport, observability,
                             require_observable)
 from .sampling import SensorBank, measure
 from .sensors import (DEFAULT_SENSORS, MEASURABLES, SENSOR_SETS, TRUTH, Sensor, SensorSet,
                       body_rates, measurement_function, sensor_set)
 
-__all__ = ["EKF", "DEFAULT_Q", "DEFAULT_P0", "OutputFeedback", "EstimateHistory", "NeesNisResult",
-           "nees_nis", "observability", "require_observable", "ObservabilityReport",
-           "CONTROLLED_STATES", "Sensor", "SensorSet", "SensorBank", "SENSOR_SETS",
-           "DEFAULT_SENSORS", "TRUTH", "MEASURABLES", "body_rates", "measure",
+__all__ = ["EKF", "MHE", "DEFAULT_Q", "DEFAULT_P0", "OutputFeedback", "EstimateHistory",
+           "NeesNisResult", "nees_nis", "observability", "require_observable",
+           "ObservabilityReport", "CONTROLLED_STATES", "Sensor", "SensorSet", "SensorBank",
+           "SENSOR_SETS", "DEFAULT_SENSORS", "TRUTH", "MEASURABLES", "body_rates", "measure",
            "measurement_function", "sensor_set"]
