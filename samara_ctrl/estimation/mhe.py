@@ -21,7 +21,7 @@ evaluated once, when the sample enters the window, at the predicted state.
   ``Q`` is never inverted, so a state with no process noise is fine.  The
   sample is ONE CasADi function (no callbacks): an MX graph of
   ``horizon x iterations`` calls of one SX node function of each pass
-  (built once, so a long window builds in about a second), ::
+  (built once: a few seconds, whatever the horizon), ::
 
       mhe_step(X[n x N], xbar[n], Pbar[n x n], U[2 x N], Y[m x N], R[m x N],
                active[N], Qs[n x nN]) -> (X_next[n x (N+1)], P[n x n],
@@ -147,6 +147,7 @@ class MHE:
         self.wind, self.u_trim = ekf.wind, ekf.u_trim
         self.transition, self.transition_jacobian = ekf.transition, ekf.transition_jacobian
         self.process_noise, self.output = ekf.process_noise, ekf.output
+        self._bias_rows = ekf._bias_rows            # (nees_nis reads it, as of an EKF)
         self._build(bool(compiled))
         self.reset()
 

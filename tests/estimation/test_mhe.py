@@ -10,7 +10,8 @@ import pytest
 from samara_ctrl.closed_loop import OpenLoop, run_scenario, simulate_closed_loop
 from samara_ctrl.controllers import controlled_plant
 from samara_ctrl.errors import InputError, InputTypeError
-from samara_ctrl.estimation import EKF, MHE, SENSOR_SETS, SensorBank, SensorSet, feedback, measure
+from samara_ctrl.estimation import (EKF, MHE, SENSOR_SETS, SensorBank, SensorSet, feedback, measure,
+                                    nees_nis)
 from samara_ctrl.plant import trim
 
 
@@ -94,6 +95,9 @@ def test_mhe_in_the_closed_loop_meets_the_criteria_and_matches_the_ekf(monkeypat
 def test_horizon_one_with_one_iteration_is_the_ekf(cp, tr, mhe1):
     """N = 1, one Gauss-Newton step from (xbar, F(xbar)): the EKF's update, and the arrival
     is the EKF's own recursion, so the two agree to round-off at every sample."""
+    f = mhe1.function
+    assert f.name() == "mhe_step" and not f.has_free()
+    assert f.name_in() == ["X", "xbar", "Pbar", "U", "Y", "R", "active", "Qs"]
     ekf = EKF(cp, "imu-baro", 0.02, trim=tr, iterations=1)
     mhe10 = MHE(cp, "imu-baro", 0.02, trim=tr, horizon=10, iterations=1)
     u, ys = _noisy_descent(cp, tr, 40)
@@ -123,6 +127,14 @@ def test_horizon_one_with_one_iteration_is_the_ekf(cp, tr, mhe1):
     d = np.max(np.abs(m2.x - e2.x) / np.sqrt(np.diag(e2.P)))
     assert 1e-12 < d < 1e-2, d
     mhe1.reset()
+
+
+def test_mhe_covariance_is_consistent(cp, tr):
+    """The EKF's Monte Carlo with the MHE as the filter: the NEES of its estimate and P and
+    the NIS of its innovations inside the 95 % band."""
+    res = nees_nis(cp, runs=20, t_end=0.5, trim=tr, seed=4,
+                   ekf=MHE(cp, "imu-baro", 0.02, trim=tr, horizon=10))
+    assert res.consistent and res.nees_in_band > 0.8, res.summary()
 
 
 @pytest.mark.parametrize("iterations, tol", [(1, 1e-3), (2, 1e-5)])
