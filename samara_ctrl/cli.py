@@ -217,7 +217,8 @@ def cmd_closed_loop(args):
                          [args.specimen], force=args.force)
     say = _say(args)
     out = run_scenario(args.specimen, args.scenario, args.controller, loop=args.loop,
-                       t_end=args.t_end, solver=args.solver, sensors=args.sensors)
+                       t_end=args.t_end, solver=args.solver, sensors=args.sensors,
+                       estimator=args.estimator)
     m, res = out["metrics"], out["result"]
     verdict = "criteria HOLD" if m["criteria_hold"] else "criteria FAIL"
     print(f"{m['specimen']} {m['scenario']} with {m['controller']} (loop {m['loop']}): {verdict}",
@@ -233,7 +234,7 @@ def cmd_closed_loop(args):
               file=say)
     if m.get("estimation_rms") is not None:
         e = m["estimation_rms"]
-        print(f"  output feedback ({m['sensors']}): estimation RMS error "
+        print(f"  output feedback ({m['estimator']} on {m['sensors']}): estimation RMS error "
               + ", ".join(f"{k} {v:.3g}" for k, v in e.items()), file=say)
     s = m["solve_time_ms"]
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
@@ -411,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output feedback: the controller runs on an EKF estimate from this "
                          "sensor set (imu-baro, imu-range, imu-baro-accel, full-state, "
                          "gyro-only); default: the true state")
+    sp.add_argument("--estimator", choices=["ekf", "mhe"], default=None,
+                    help="output feedback's estimator (default ekf; mhe: moving horizon, "
+                         "10 samples); alone it uses the default sensor set")
     sp.add_argument("--json", metavar="OUT", nargs="?", const=STDOUT,
                     help="write the metrics as JSON to OUT ('-' or no value: stdout, and the "
                          "summary to stderr)")

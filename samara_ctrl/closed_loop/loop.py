@@ -160,9 +160,10 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         sensors (a name of :data:`samara_ctrl.estimation.SENSOR_SETS`)
         instead of the state (see :mod:`samara_ctrl.estimation.feedback`).
         Default None: state feedback, as before.
-    estimator : EKF, optional
+    estimator : EKF or MHE, optional
         The filter (default an :class:`~samara_ctrl.estimation.EKF` on
-        ``sensors``); giving it alone turns output feedback on.
+        ``sensors``; or an :class:`~samara_ctrl.estimation.MHE`); giving it
+        alone turns output feedback on.
     sensor_seed : int, optional
         Seed of the sensor noise.
 

@@ -236,7 +236,7 @@ def _peak_dev(res, trim):
 def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | None = None,
                  t_end: float = 4.0, dt: float = 0.02, solver=None, gust=None,
                  n_nodes: int | None = None, mpc_options: dict | None = None,
-                 sensors=None) -> dict:
+                 sensors=None, estimator=None) -> dict:
     """Run one scenario and evaluate its criteria.
 
     Parameters
@@ -272,6 +272,11 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         :data:`samara_ctrl.estimation.SENSOR_SETS`); the metrics then hold
         ``sensors`` and ``estimation_rms`` (per state, SI units).  Default
         None: state feedback.
+    estimator : {"ekf", "mhe"} or EKF or MHE, optional
+        The output feedback's estimator
+        (:func:`~samara_ctrl.estimation.make_estimator`, or one built on
+        this specimen's controlled plant); alone it turns output feedback
+        on with the default sensors.  Default: the EKF.
 
     Raises
     ------
@@ -309,8 +314,14 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
                            mpc_options=mpc_options)
     if hasattr(ctrl, "target"):          # solve the reference trims before the clock runs
         ctrl.target(target)
+    fb = {} if sensors is None else {"sensors": sensors}
+    if estimator is not None:
+        if isinstance(estimator, str):
+            from samara_ctrl.estimation import make_estimator
+            estimator = make_estimator(estimator, cplant, sensors, dt, tr)
+        fb = {"estimator": estimator}          # the sensors are the estimator's
     res = simulate_closed_loop(cplant, ctrl, t_end, dt=dt, trim=tr, gust=gust, reference=ref,
-                               **({} if sensors is None else {"sensors": sensors}))
+                               **fb)
     t, x = res.response.time, res.response.states
     st = res.solve_times * 1e3
     metrics = {
@@ -329,7 +340,9 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
         "real_time_factor": res.real_time_factor,
     }
     if res.estimation_rms is not None:
-        metrics.update(sensors=res.estimates.sensors, estimation_rms=res.estimation_rms)
+        est = fb.get("estimator")
+        metrics.update(sensors=res.estimates.sensors, estimation_rms=res.estimation_rms,
+                       estimator="EKF" if est is None else type(est).__name__)
     late = t >= T_CHECK
     if scenario == "gust":
         ol = simulate_closed_loop(cplant, OpenLoop(cplant, tr), t_end, dt=dt, trim=tr, gust=gust,

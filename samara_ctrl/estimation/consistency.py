@@ -121,7 +121,7 @@ def nees_nis(cplant, sensors=None, *, runs: int = 50, t_end: float = 1.0, dt: fl
         Seed of all the noise.
     trim : TrimResult, optional
         Operating point (default the specimen's trim).
-    ekf : EKF, optional
+    ekf : EKF or MHE, optional
         The filter to test (default ``EKF(cplant, sensors, dt)`` with its
         default ``q``, ``r`` and prior).
     conf : float, optional
@@ -150,7 +150,7 @@ def nees_nis(cplant, sensors=None, *, runs: int = 50, t_end: float = 1.0, dt: fl
     mc = SensorSet(ekf.sensors.name, tuple(dataclasses.replace(s, bias=0.0, bias_rw=0.0)
                                            for s in ekf.sensors))
     B = np.zeros((ekf.m, n))
-    for i, c in ekf._bias_rows:
+    for i, c in ekf.bias_rows:
         B[c, i] = 1.0
     xe, u = cplant.equilibrium(tr)
     u = u[:2]

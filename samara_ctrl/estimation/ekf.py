@@ -347,6 +347,11 @@ class EKF:
         return self.x.copy()
 
     @property
+    def bias_rows(self) -> list:
+        """``(state index, channel index)`` of each augmented sensor-bias state."""
+        return list(self._bias_rows)
+
+    @property
     def x6(self) -> np.ndarray:
         """The estimate of the controlled plant's 6-state."""
         return self.x[:6].copy()

@@ -36,7 +36,46 @@ from .ekf import EKF
 from .sampling import SensorBank, measure
 from .sensors import sensor_set
 
-__all__ = ["OutputFeedback", "EstimateHistory"]
+__all__ = ["OutputFeedback", "EstimateHistory", "make_estimator", "ESTIMATORS"]
+
+#: Estimator names of :func:`make_estimator` (``--estimator``).
+ESTIMATORS = ("ekf", "mhe")
+
+
+def make_estimator(name: str, cplant, sensors, dt: float, trim):
+    """The closed loop's estimator by name, as the loop builds its default.
+
+    Parameters
+    ----------
+    name : {"ekf", "mhe"}
+        :class:`~samara_ctrl.estimation.EKF` or
+        :class:`~samara_ctrl.estimation.MHE` (its defaults: 10 samples, 2
+        Gauss-Newton iterations), both started from the covariance of a
+        filter that has flown the trimmed descent (``p0="steady"``).
+    cplant : ControlledPlant
+        The plant.
+    sensors : str or SensorSet or None
+        The sensor set (None: the default set).
+    dt : float
+        Sample time (s).
+    trim : TrimResult
+        Operating point.
+
+    Returns
+    -------
+    EKF or MHE
+
+    Raises
+    ------
+    InputError
+        An unknown name.
+    """
+    if name == "ekf":
+        return EKF(cplant, sensors, dt, trim=trim, p0="steady")
+    if name == "mhe":
+        from .mhe import MHE
+        return MHE(cplant, sensors, dt, trim=trim, p0="steady")
+    raise InputError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {name!r}")
 
 
 @dataclass(frozen=True)
@@ -93,7 +132,7 @@ class OutputFeedback:
     sensors : str or SensorSet, optional
         The sensor set (default the estimator's, else
         :data:`~samara_ctrl.estimation.DEFAULT_SENSORS`).
-    estimator : EKF, optional
+    estimator : EKF or MHE, optional
         Default ``EKF(cplant, sensors, dt, trim=trim, p0="steady")``: a
         filter that has flown the trimmed descent before ``t = 0`` (the SX
         function; pass an ``EKF(..., compiled=True)`` for the C step).

@@ -147,7 +147,7 @@ class MHE:
         self.wind, self.u_trim = ekf.wind, ekf.u_trim
         self.transition, self.transition_jacobian = ekf.transition, ekf.transition_jacobian
         self.process_noise, self.output = ekf.process_noise, ekf.output
-        self._bias_rows = ekf._bias_rows            # (nees_nis reads it, as of an EKF)
+        self.bias_rows = ekf.bias_rows              # (state, channel) of each bias state
         self._build(bool(compiled))
         self.reset()
 

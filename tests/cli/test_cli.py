@@ -437,7 +437,21 @@ def test_closed_loop_with_sensors_reports_estimation_error(capsys):
     d = json.loads(cap.out)
     assert d["sensors"] == "imu-baro" and d["criteria_hold"]
     assert set(d["estimation_rms"]) >= {"theta", "theta_dot", "phi_dot", "v0"}
-    assert "output feedback (imu-baro): estimation RMS error" in cap.err
+    assert "output feedback (EKF on imu-baro): estimation RMS error" in cap.err
+
+
+def test_closed_loop_with_the_mhe(capsys):
+    from samara_ctrl.cli import main
+    rc = main(["closed-loop", "norberg", "--scenario", "pitch-step", "--estimator", "mhe",
+               "--json", "-"])
+    cap = capsys.readouterr()
+    assert rc == 0
+    d = json.loads(cap.out)
+    assert d["estimator"] == "MHE" and d["sensors"] == "imu-baro" and d["criteria_hold"]
+    assert "output feedback (MHE on imu-baro)" in cap.err
+    with pytest.raises(SystemExit) as exc:                    # argparse: usage, status 2
+        main(["closed-loop", "norberg", "--scenario", "pitch-step", "--estimator", "ukf"])
+    assert exc.value.code == 2 and "--estimator" in capsys.readouterr().err
 
 
 def test_closed_loop_refuses_sensors_that_hide_a_controlled_state(capsys):

@@ -68,23 +68,18 @@ def test_mhe_on_noise_free_data_converges_to_the_truth(cp, tr):
     assert np.all(past < [1e-5, 1e-3, 1e-3]), past
 
 
-def test_mhe_in_the_closed_loop_meets_the_criteria_and_matches_the_ekf(monkeypatch):
+def test_mhe_in_the_closed_loop_meets_the_criteria_and_matches_the_ekf():
     """heave-step on noisy imu-baro: the same seed, the loop's default prior, the MHE as the
-    filter (run_scenario builds its estimator from feedback.EKF)."""
+    filter (``run_scenario(estimator="mhe")``)."""
     ekf = run_scenario("norberg", "heave-step", "lqr", sensors="imu-baro")["metrics"]
-    made = []
-
-    def mhe(cplant, sensors, dt, trim=None, p0=None):
-        made.append(MHE(cplant, sensors, dt, trim=trim, p0=p0, horizon=10))
-        return made[-1]
-
-    monkeypatch.setattr(feedback, "EKF", mhe)
-    out = run_scenario("norberg", "heave-step", "lqr", sensors="imu-baro")
+    out = run_scenario("norberg", "heave-step", "lqr", sensors="imu-baro", estimator="mhe")
     m = out["metrics"]
-    assert len(made) == 1 and made[0].samples == 10
+    assert m["estimator"] == "MHE" and ekf["estimator"] == "EKF"
+    est = out["result"].estimates
     assert m["criteria_hold"], m
     assert m["estimation_rms"]["v0"] < 0.5 * m["tolerance"]
-    assert out["result"].estimates.x.shape == (11, out["result"].t_samples.size)
+    assert est.x.shape == (11, out["result"].t_samples.size)
+    made = [MHE(out["controller"].cplant, "imu-baro", 0.02, trim=out["controller"].trim)]
     ratio = {k: m["estimation_rms"][k] / v for k, v in ekf["estimation_rms"].items()}
     assert all(r < 1.5 for r in ratio.values()), ratio
     # it estimated: the errors are far below the prior's (not a filter that ignores y)
