@@ -96,8 +96,9 @@ def _mpc_rows(ctrl, n_min=1000, seed=3):
     return np.vstack(rows)[:n_min]
 
 
-def _linearisation_us(solver, tmp, n=300):
-    """Median (us) of the step's linearisation part alone, generated C at -O2."""
+def _linearisation_us(solver, tmp, rows, n=300):
+    """Median (us) of the step's linearisation part alone, generated C at -O2, at the
+    warm starts and parameters of the recorded step inputs ``rows``."""
     import casadi as ca
     from samara_ctrl.controllers import codegen
     from samara_ctrl.controllers.rti import BufferedCall, stage_linearisation
@@ -111,11 +112,10 @@ def _linearisation_us(solver, tmp, n=300):
     subprocess.run([os.environ.get("CC") or "gcc", "-O2", "-std=c99", "-fPIC", "-shared",
                     str(src), "-o", str(lib)], check=True)
     call = BufferedCall(ca.external("bench_lin", str(lib)))
-    rng = np.random.default_rng(0)
-    w0 = np.zeros(f.size1_in(0)) + 0.01 * rng.standard_normal(f.size1_in(0))
-    p0 = np.zeros(f.size1_in(1))
+    npar, nw = f.size1_in(1), f.size1_in(0)          # a row: [p (a0 .. wind), w0, ...]
     ts = []
-    for _ in range(n):
+    for r in rows[:n]:
+        p0, w0 = r[:npar], r[npar:npar + nw]
         t0 = time.perf_counter()
         call(w0, p0)
         ts.append((time.perf_counter() - t0) * 1e6)
@@ -270,7 +270,7 @@ def _bench_mpc(cp, tmp, args, table, notes):
             verdict = "MET" if timing[0] <= 500 else "MISSED"
             notes.append(f"target MPC C median <= 500 us: {verdict} ({timing[0]:.0f} us)")
         if qpsol == "hpipm" and not riccati:
-            lin = _linearisation_us(vm.ocp_solver, tmp)
+            lin = _linearisation_us(vm.ocp_solver, tmp, rows)
             notes.append(f"MPC hpipm, QP every call: of the {timing[0]:.0f} us C median the "
                          f"linearisation part alone takes {lin:.0f} us (-O2, timed through "
                          f"Python: ~5 us call overhead), the rest ({timing[0] - lin:.0f} us) "

@@ -235,7 +235,8 @@ def cmd_closed_loop(args):
     if m.get("estimation_rms") is not None:
         e = m["estimation_rms"]
         print(f"  output feedback ({m['estimator']} on {m['sensors']}): estimation RMS error "
-              + ", ".join(f"{k} {v:.3g}" for k, v in e.items()), file=say)
+              + ", ".join(f"{k} {v:.3g}" for k, v in e.items())
+              + f"; estimator step median {m['estimator_time_ms']['median']:.2f} ms", file=say)
     s = m["solve_time_ms"]
     print(f"  input limit violation {m['input_limit_violation']:.3g}; fallbacks {m['fallbacks']}; "
           f"solve time median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms",

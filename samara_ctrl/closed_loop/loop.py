@@ -53,7 +53,8 @@ class ClosedLoopResult:
         References ``(theta_ref, v0_ref)`` at the samples (NaN where a
         channel has no reference).
     solve_times : ndarray
-        Controller wall time per sample (s).
+        Controller wall time per sample (s): the controller's call (with
+        output feedback the estimator's step is ``estimates.step_times``).
     fallbacks : int
         Samples where the controller reported a fallback.
     wall_time : float
@@ -215,8 +216,8 @@ def simulate_closed_loop(cplant, controller, t_end: float, *, dt: float = 0.02, 
         for k in range(n):
             t = k * dt
             ref = np.asarray(reference(t), dtype=float)
-            t0 = time.perf_counter()
             xc = x.copy() if fb is None else fb.estimate(t, xz, float(gust(t)))
+            t0 = time.perf_counter()
             u = np.asarray(controller(t, xc, ref), dtype=float).ravel()
             times.append(time.perf_counter() - t0)
             if u.shape != (2,) or not np.all(np.isfinite(u)):

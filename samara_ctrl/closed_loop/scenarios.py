@@ -341,8 +341,11 @@ def run_scenario(spec, scenario: str, controller: str = "lqr", *, loop: str | No
     }
     if res.estimation_rms is not None:
         est = fb.get("estimator")
+        et = res.estimates.step_times * 1e3
         metrics.update(sensors=res.estimates.sensors, estimation_rms=res.estimation_rms,
-                       estimator="EKF" if est is None else type(est).__name__)
+                       estimator="EKF" if est is None else type(est).__name__,
+                       estimator_time_ms={"median": float(np.median(et)),
+                                          "p99": float(np.percentile(et, 99))})
     late = t >= T_CHECK
     if scenario == "gust":
         ol = simulate_closed_loop(cplant, OpenLoop(cplant, tr), t_end, dt=dt, trim=tr, gust=gust,

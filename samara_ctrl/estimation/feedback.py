@@ -25,6 +25,7 @@ on the controlled states).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -96,6 +97,9 @@ class EstimateHistory:
         The truth vector :data:`~samara_ctrl.estimation.TRUTH` at the samples.
     sensors : str
         The sensor set's name.
+    step_times : ndarray or None
+        Wall time of the estimator's step at each sample (s; the sensor
+        simulation excluded).
     """
 
     t: np.ndarray
@@ -104,6 +108,7 @@ class EstimateHistory:
     sd: np.ndarray
     truth: np.ndarray
     sensors: str
+    step_times: np.ndarray | None = None
 
     def rms(self) -> dict:
         """RMS estimation error per state with a truth (the 6-state, and ``w``).
@@ -168,7 +173,7 @@ class OutputFeedback:
         self.alt = [i for i, s in enumerate(_channel_sensors(estimator.sensors))
                     if s.measures == "altitude"]
         self.ekf.reset()
-        self._t, self._x, self._sd, self._truth = [], [], [], []
+        self._t, self._x, self._sd, self._truth, self._step_t = [], [], [], [], []
 
     def integrator(self, substeps: int, rtol: float, atol: float) -> ca.Function:
         """The CVODES ZOH integrator of the plant with the altitude as a 7th state.
@@ -217,7 +222,9 @@ class OutputFeedback:
                     self.ekf.P[zi, :] = self.ekf.P[:, zi] = 0.0     # as uncertain as the reading
                     self.ekf.P[zi, zi] = self.ekf.r[i]
                     break
+        t0 = time.perf_counter()
         self.ekf.step(self.u_prev, y)
+        self._step_t.append(time.perf_counter() - t0)
         self._t.append(t)
         self._x.append(self.ekf.x.copy())
         self._sd.append(np.sqrt(np.maximum(np.diag(self.ekf.P), 0.0)))
@@ -242,7 +249,8 @@ class OutputFeedback:
         """
         return EstimateHistory(np.asarray(self._t), tuple(self.ekf.state_names),
                                np.asarray(self._x).T, np.asarray(self._sd).T,
-                               np.asarray(self._truth).T, self.ekf.sensors.name)
+                               np.asarray(self._truth).T, self.ekf.sensors.name,
+                               np.asarray(self._step_t))
 
 
 def _channel_sensors(sensors):
