@@ -105,7 +105,7 @@ def _linearisation_us(solver, tmp, rows, n=300):
     lin = stage_linearisation(lambda fm: solver._transcribe(fm, 1.0)[0], solver.F, solver.N)
     hess = solver._gn_hessian(solver.F.map(solver.N, "serial"), 1.0)
     w, p = ca.MX.sym("w", lin.size1_in(0)), ca.MX.sym("p", lin.size1_in(1))
-    f = ca.Function("bench_lin", [w, p], [ca.densify(o) for o in (*lin(w, p), hess(w, p))])
+    f = ca.Function("bench_lin", [w, p], [*lin(w, p), hess(w, p)])   # sparse, as in the step
     src = Path(tmp, "bench_lin.c")
     src.write_text(codegen.generate_source([f], "bench_lin"))
     lib = Path(tmp, "bench_lin.so")
