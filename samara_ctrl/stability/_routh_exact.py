@@ -22,6 +22,8 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
+import numpy as np
+
 from ._routh_float import ZD, ldexp, size_of
 
 __all__: list = []        # private: use samara_ctrl.stability.routh.routh_array
@@ -125,9 +127,18 @@ def _dconv(xc: list, xd: list, yc: list, yd: list, n: int) -> list:
     for k in range(n):
         acc = ZD
         for i in range(max(0, k - len(yc) + 1), min(k, len(xc) - 1) + 1):
-            acc = acc + xd[i] * fy[k - i] + fx[i] * yd[k - i]
+            acc = acc + _times(xd[i], fy[k - i]) + _times(yd[k - i], fx[i])
         out.append(acc)
     return out
+
+
+def _times(v, f: float):
+    """``v * f`` for a derivative vector ``v``, with ``0 * inf = 0``: a zero derivative
+    stays zero when the float of a coefficient overflows (``f`` infinite)."""
+    if math.isfinite(f):
+        return v * f
+    with np.errstate(invalid="ignore"):
+        return np.where(np.asarray(v) == 0, 0.0, v * f)
 
 
 def _pad(x: list, n: int, fill=0) -> list:
@@ -200,7 +211,7 @@ def _div(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
         y0, dy0 = y.c[0], y.d[0]
         fy0 = _to_float(y0)
         q = [ci / y0 for ci in x.c]
-        dq = [(di - _to_float(qi) * dy0) / fy0 for di, qi in zip(x.d, q)]
+        dq = [(di - _times(dy0, _to_float(qi))) / fy0 for di, qi in zip(x.d, q)]
         return _Series(val, q, dq, x.prec - y.val)
     n = max(min(x.prec - x.val, y.prec - y.val, ctx.nterms), 1)
     yc = _pad(y.c, n)
@@ -216,7 +227,7 @@ def _div(x: _Series, y: _Series, ctx: _Ctx) -> _Series:
     for k in range(n):
         acc = ZD
         for i in range(k + 1):
-            acc = acc + t[i] * finv[k - i]
+            acc = acc + _times(t[i], finv[k - i])
         dq.append(acc)
     return _trim(val, q, dq, val + n)
 

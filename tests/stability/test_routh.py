@@ -493,3 +493,14 @@ def test_coefficients_beyond_the_float_range_get_a_clear_error():
     'math domain error')."""
     with pytest.raises(ValueError, match=r"span more than floating point can hold.*rescale"):
         routh_array([1e-200, 1.0, 1e200])
+
+
+def test_tiny_coefficient_overflow_gives_no_nan_warning():
+    """A coefficient of 1e-220 overflows the float inverse of a pivot in the exact path's
+    derivative bookkeeping; a zero derivative times that infinity stays zero (it had
+    been 0 * inf = NaN: a RuntimeWarning in CI, found by hypothesis)."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = routh_array([1.0, 0.0, 1.0, 7.899908533611678e-220])
+    assert not r.stable and r.n_rhp == 2
