@@ -235,7 +235,7 @@ class MPCSolver:
         g = ca.vertcat(*g)
         self.ng = g.numel()
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._has_rate = has_rate
+        self._ineq, self._has_rate = np.flatnonzero(~np.array(eq)), has_rate  # inequality rows
 
         # variable bounds: input box on U and V, |theta| <= theta_max on X_1..X_N
         lbw, ubw = np.full(self.nw, -np.inf), np.full(self.nw, np.inf)
@@ -505,7 +505,7 @@ class MPCSolver:
         w, lam_x, lam_g, flag, status = call_step(self._step, pv, self.na, self.nx, w0, lam_x0,
                                                   lam_g0)
         self.last_status = status
-        self.last_qp_path = riccati.branch_taken(flag, lam_x, lam_g[self._lbg != self._ubg])
+        self.last_qp_path = riccati.branch_taken(flag, lam_x, lam_g[self._ineq])
         if flag not in (0, 2):
             raise StepFailure("solver", f"RTI step status {status!r} (flag {flag})")
         if flag == 2 or not np.all(np.isfinite(w)):
